@@ -1,0 +1,22 @@
+# One action taken by the supervisor (the emulated flight-management side), for the log.
+
+uint8 ACTION_STORES_RELEASE = 0   # commanded stores release
+uint8 ACTION_MODE_SWITCH = 1      # switched the STR's controller mode
+uint8 ACTION_DIVERGENCE = 2       # divergence watch raised (rms y growing or saturation)
+uint8 ACTION_RECOVERED = 3        # divergence watch cleared
+uint8 ACTION_CONTROLLER_LOST = 4  # no command from the STR within the timeout
+uint8 ACTION_CONTROLLER_BACK = 5  # commands resumed
+
+std_msgs/Header header
+
+# Sensor sample index when the action was taken.
+uint64 sample_index
+
+# ACTION_* above.
+uint8 action
+
+# Controller mode after the action, for ACTION_MODE_SWITCH (AileronCommand.MODE_*).
+uint8 mode
+
+# Human-readable detail.
+string detail

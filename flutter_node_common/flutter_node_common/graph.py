@@ -1,0 +1,140 @@
+"""The node graph's topics, their types and QoS: the single source of truth.
+
+Names are relative, so that the whole graph can be pushed into a namespace
+(the scenario runner uses ``/flutter``); ``/clock`` and ``/diagnostics`` are absolute by ROS
+convention.
+
+QoS rationale:
+
+* control loop (sensor, command): RELIABLE, VOLATILE, KEEP_LAST 10. Every sample matters to
+  the lockstep plant and the recorder; on loopback reliable costs no latency (measured), and
+  depth 10 (0.1 s at 100 Hz) bounds queuing so a stalled reader sees fresh data, not a backlog.
+* telemetry (STR state, plant status): RELIABLE, VOLATILE, KEEP_LAST 100, so the recorder keeps
+  every sample for re-drive and analysis without back-pressuring the loop for long.
+* state and events (flight condition, stores release, supervisor events): RELIABLE,
+  TRANSIENT_LOCAL, so a late joiner (a recorder or a restarted node) gets the current state.
+"""
+
+from __future__ import annotations
+
+from enum import Enum
+from typing import NamedTuple
+
+from rclpy.qos import (
+    DurabilityPolicy,
+    HistoryPolicy,
+    QoSProfile,
+    ReliabilityPolicy,
+)
+
+__all__ = [
+    'AILERON_COMMAND',
+    'CLOCK_TOPIC',
+    'DIAGNOSTICS_TOPIC',
+    'FLIGHT_CONDITION',
+    'MODAL_SENSOR',
+    'PLANT_STATUS',
+    'RELEASE_STORES_SERVICE',
+    'SET_CONTROLLER_MODE_SERVICE',
+    'STORES_RELEASE',
+    'STR_STATE',
+    'SUPERVISOR_EVENTS',
+    'TOPICS',
+    'QosClass',
+    'TopicSpec',
+    'qos_for',
+]
+
+
+class QosClass(Enum):
+    """The three kinds of traffic in the graph."""
+
+    CONTROL = 'control'
+    TELEMETRY = 'telemetry'
+    STATE = 'state'
+
+
+_PROFILES = {
+    QosClass.CONTROL: QoSProfile(
+        reliability=ReliabilityPolicy.RELIABLE,
+        durability=DurabilityPolicy.VOLATILE,
+        history=HistoryPolicy.KEEP_LAST,
+        depth=10,
+    ),
+    QosClass.TELEMETRY: QoSProfile(
+        reliability=ReliabilityPolicy.RELIABLE,
+        durability=DurabilityPolicy.VOLATILE,
+        history=HistoryPolicy.KEEP_LAST,
+        depth=100,
+    ),
+    QosClass.STATE: QoSProfile(
+        reliability=ReliabilityPolicy.RELIABLE,
+        durability=DurabilityPolicy.TRANSIENT_LOCAL,
+        history=HistoryPolicy.KEEP_LAST,
+        depth=20,
+    ),
+}
+
+
+class TopicSpec(NamedTuple):
+    """One topic of the graph."""
+
+    name: str
+    msg_type: str
+    qos: QosClass
+    rate: str
+
+
+MODAL_SENSOR = TopicSpec(
+    'modal_sensor', 'flutter_msgs/msg/ModalSensorSample', QosClass.CONTROL, '100 Hz (sample rate)'
+)
+AILERON_COMMAND = TopicSpec(
+    'aileron_command', 'flutter_msgs/msg/AileronCommand', QosClass.CONTROL, 'one per sensor sample'
+)
+STR_STATE = TopicSpec(
+    'str_state', 'flutter_msgs/msg/StrState', QosClass.TELEMETRY, 'one per sensor sample'
+)
+FLIGHT_CONDITION = TopicSpec(
+    'flight_condition',
+    'flutter_msgs/msg/FlightCondition',
+    QosClass.STATE,
+    '1 Hz and on every change',
+)
+PLANT_STATUS = TopicSpec(
+    'plant_status',
+    'flutter_msgs/msg/PlantStatus',
+    QosClass.TELEMETRY,
+    '1 Hz and on every deadline miss',
+)
+STORES_RELEASE = TopicSpec(
+    'stores_release', 'flutter_msgs/msg/StoresReleaseEvent', QosClass.STATE, 'event'
+)
+SUPERVISOR_EVENTS = TopicSpec(
+    'supervisor_events', 'flutter_msgs/msg/SupervisorEvent', QosClass.STATE, 'event'
+)
+DIAGNOSTICS_TOPIC = TopicSpec(
+    '/diagnostics', 'diagnostic_msgs/msg/DiagnosticArray', QosClass.TELEMETRY, '1 Hz'
+)
+CLOCK_TOPIC = TopicSpec(
+    '/clock', 'rosgraph_msgs/msg/Clock', QosClass.CONTROL, 'one per sample (lockstep only)'
+)
+
+TOPICS: tuple[TopicSpec, ...] = (
+    MODAL_SENSOR,
+    AILERON_COMMAND,
+    STR_STATE,
+    FLIGHT_CONDITION,
+    PLANT_STATUS,
+    STORES_RELEASE,
+    SUPERVISOR_EVENTS,
+    DIAGNOSTICS_TOPIC,
+    CLOCK_TOPIC,
+)
+
+RELEASE_STORES_SERVICE = 'release_stores'  # flutter_msgs/srv/ReleaseStores, served by supervisor
+SET_CONTROLLER_MODE_SERVICE = 'set_controller_mode'  # flutter_msgs/srv/SetControllerMode, STR
+
+
+def qos_for(topic: TopicSpec) -> QoSProfile:
+    """Return the QoS profile of a topic of the graph."""
+    return _PROFILES[topic.qos]

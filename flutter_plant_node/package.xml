@@ -1,0 +1,21 @@
+<?xml version="1.0"?>
+<?xml-model href="http://download.ros.org/schema/package_format3.xsd" schematypens="http://www.w3.org/2001/XMLSchema"?>
+<package format="3">
+  <name>flutter_plant_node</name>
+  <version>0.1.0</version>
+  <description>Plant node of flutter-str: publishes the combined modal sensor signal of the flutter model at 100 Hz.</description>
+  <maintainer email="maintainers@flutter-str.dev">flutter-str maintainers</maintainer>
+  <license>Apache-2.0</license>
+
+  <exec_depend>rclpy</exec_depend>
+  <exec_depend>flutter_msgs</exec_depend>
+  <exec_depend>flutter_core</exec_depend>
+  <exec_depend>flutter_node_common</exec_depend>
+  <exec_depend>rosgraph_msgs</exec_depend>
+
+  <test_depend>python3-pytest</test_depend>
+
+  <export>
+    <build_type>ament_python</build_type>
+  </export>
+</package>

@@ -1,0 +1,23 @@
+<?xml version="1.0"?>
+<?xml-model href="http://download.ros.org/schema/package_format3.xsd" schematypens="http://www.w3.org/2001/XMLSchema"?>
+<package format="3">
+  <name>flutter_recorder</name>
+  <version>0.1.0</version>
+  <description>Flight recorder of flutter-str: rosbag2-compatible MCAP recording, recovery, bag info, playback, re-drive and analysis.</description>
+  <maintainer email="maintainers@flutter-str.dev">flutter-str maintainers</maintainer>
+  <license>Apache-2.0</license>
+
+  <exec_depend>rclpy</exec_depend>
+  <exec_depend>flutter_msgs</exec_depend>
+  <exec_depend>flutter_core</exec_depend>
+  <exec_depend>flutter_node_common</exec_depend>
+  <exec_depend>python3-rosbags</exec_depend>
+  <exec_depend>python3-mcap</exec_depend>
+  <exec_depend>python3-matplotlib</exec_depend>
+
+  <test_depend>python3-pytest</test_depend>
+
+  <export>
+    <build_type>ament_python</build_type>
+  </export>
+</package>

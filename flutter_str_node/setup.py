@@ -1,0 +1,24 @@
+from setuptools import find_packages, setup
+
+package_name = 'flutter_str_node'
+
+setup(
+    name=package_name,
+    version='0.1.0',
+    packages=find_packages(exclude=['test']),
+    data_files=[
+        ('share/ament_index/resource_index/packages', ['resource/' + package_name]),
+        ('share/' + package_name, ['package.xml']),
+    ],
+    install_requires=['setuptools'],
+    zip_safe=True,
+    maintainer='flutter-str maintainers',
+    maintainer_email='maintainers@flutter-str.dev',
+    description='Self-tuning regulator node of flutter-str: implicit GMV self-tuner (RLS with forgetting) driving the aileron.',
+    license='Apache-2.0',
+    entry_points={
+        'console_scripts': [
+            'str = flutter_str_node.str_node:main',
+        ],
+    },
+)
