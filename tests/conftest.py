@@ -10,7 +10,7 @@ import pytest
 
 sys.path.insert(0, str(Path(__file__).parent))
 
-from ros_isolation import isolated_env, next_domain_id  # noqa: E402
+from ros_isolation import isolated_env, next_domain_id
 
 
 @pytest.fixture

@@ -11,12 +11,12 @@ from typing import Any
 import numpy as np
 import pytest
 import rclpy
+from msgs_echo import MESSAGE_TYPES, QOS
 from rclpy.context import Context
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 
 from flutter_msgs import msg as flutter_msg
-from msgs_echo import MESSAGE_TYPES, QOS
 
 DISCOVERY_TIMEOUT_S = 15.0
 ECHO_TIMEOUT_S = 10.0

@@ -1,0 +1,1 @@
+"""Scenario runner and scenario files of flutter-str."""

@@ -1,0 +1,228 @@
+"""Scenario runner: starts the node graph as separate processes, runs it, shuts it down.
+
+The project's stand-in for ``ros2 launch`` (not installable here). Each node is found the way
+``ros2 run`` finds it (ament index prefix, then ``lib/<package>/<executable>``) and started in
+its own process with a generated parameters file. The run ends when the plant has simulated
+the scenario's duration; the other nodes then get SIGINT (the recorder last, so that it keeps
+everything). The exit status is non-zero if any node failed.
+"""
+
+from __future__ import annotations
+
+import argparse
+import datetime as dt
+import os
+import signal
+import subprocess
+import sys
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import IO, Any
+
+import yaml
+from ament_index_python.packages import PackageNotFoundError, get_package_prefix
+
+from flutter_bringup.scenario import (
+    SENSOR_SUBSCRIBERS,
+    NodeSpec,
+    Scenario,
+    ScenarioError,
+    find_scenario,
+    load_scenario,
+)
+
+__all__ = ['NodeProcess', 'RunResult', 'main', 'run_scenario']
+
+SHUTDOWN_ORDER = ('supervisor', 'str')  # then any other node, then the recorder
+STOP_TIMEOUT_S = 15.0
+
+
+@dataclass
+class NodeProcess:
+    """A running node."""
+
+    spec: NodeSpec
+    process: subprocess.Popen[bytes]
+    log_path: Path
+    log_file: IO[bytes]
+
+    def tail(self, lines: int = 15) -> str:
+        """The end of the node's log."""
+        self.log_file.flush()
+        return '\n'.join(self.log_path.read_text(errors='replace').splitlines()[-lines:])
+
+
+@dataclass(frozen=True)
+class RunResult:
+    """Outcome of a run."""
+
+    run_dir: Path
+    bag_path: Path | None
+    exit_codes: dict[str, int]
+    failures: tuple[str, ...]
+    wall_time: float
+
+    @property
+    def ok(self) -> bool:
+        """True when every node ran and stopped cleanly."""
+        return not self.failures
+
+
+def executable_path(package: str, executable: str) -> Path:
+    """The look-up ``ros2 run`` performs."""
+    try:
+        prefix = Path(get_package_prefix(package))
+    except PackageNotFoundError as error:
+        raise ScenarioError(f'package {package!r} is not in the ament index; build the '
+                            'workspace and source its setup.bash') from error
+    path = prefix / 'lib' / package / executable
+    if not os.access(path, os.X_OK):
+        raise ScenarioError(f'ros2 run {package} {executable}: no executable at {path}')
+    return path
+
+
+def node_parameters(scenario: Scenario, spec: NodeSpec, bag_path: Path | None) -> dict[str, Any]:
+    """The node's parameters with the run-wide settings filled in."""
+    parameters = dict(spec.parameters)
+    if spec.name == 'plant':
+        parameters.update(lockstep=scenario.lockstep, duration=scenario.duration)
+        parameters.setdefault('seed', scenario.seed)
+        parameters.setdefault('wait_for_subscribers',
+                              sum(scenario.node(n) is not None for n in SENSOR_SUBSCRIBERS))
+    else:
+        parameters['use_sim_time'] = scenario.lockstep
+    if spec.name == 'recorder' and bag_path is not None:
+        parameters['bag_path'] = str(bag_path)
+        parameters.setdefault('scenario_text', scenario.text)
+    return parameters
+
+
+def _start(scenario: Scenario, spec: NodeSpec, run_dir: Path, bag_path: Path | None,
+           env: dict[str, str]) -> NodeProcess:
+    params_file = run_dir / 'params' / f'{spec.name}.yaml'
+    params_file.parent.mkdir(parents=True, exist_ok=True)
+    params = {'/**': {'ros__parameters': node_parameters(scenario, spec, bag_path)}}
+    params_file.write_text(yaml.safe_dump(params, sort_keys=False))
+    log_path = run_dir / 'logs' / f'{spec.name}.log'
+    log_path.parent.mkdir(parents=True, exist_ok=True)
+    log_file = log_path.open('wb')
+    command = [str(executable_path(spec.package, spec.executable)), '--ros-args',
+               '-r', f'__ns:={scenario.namespace}', '-r', f'__node:={spec.name}',
+               '--params-file', str(params_file)]
+    process = subprocess.Popen(command, stdout=log_file, stderr=subprocess.STDOUT, env=env,
+                               start_new_session=True)
+    return NodeProcess(spec=spec, process=process, log_path=log_path, log_file=log_file)
+
+
+def _stop(node: NodeProcess, failures: list[str]) -> int:
+    if node.process.poll() is None:
+        node.process.send_signal(signal.SIGINT)
+        try:
+            node.process.wait(timeout=STOP_TIMEOUT_S)
+        except subprocess.TimeoutExpired:
+            node.process.kill()
+            node.process.wait()
+            failures.append(f'{node.spec.name}: did not stop within {STOP_TIMEOUT_S:g} s of '
+                            'SIGINT; killed')
+    code = node.process.returncode
+    if code != 0 and not any(f.startswith(f'{node.spec.name}:') for f in failures):
+        failures.append(f'{node.spec.name}: exit code {code}\n{node.tail()}')
+    node.log_file.close()
+    return code
+
+
+def run_scenario(scenario: Scenario, *, output_root: Path, record: bool = True,
+                 wall_timeout: float | None = None, env: dict[str, str] | None = None,
+                 echo: bool = True) -> RunResult:
+    """Run a scenario to the end; return what happened."""
+    stamp = dt.datetime.now(tz=dt.UTC).strftime('%Y%m%dT%H%M%S')
+    run_dir = output_root / f'{scenario.name}-{stamp}-{os.getpid()}'
+    run_dir.mkdir(parents=True)
+    (run_dir / 'scenario.yaml').write_text(scenario.text)
+    bag_path = run_dir / 'bag' if record and scenario.node('recorder') is not None else None
+    env = dict(os.environ if env is None else env)
+    env.setdefault('PYTHONUNBUFFERED', '1')
+    specs = [s for s in scenario.nodes if record or s.name != 'recorder']
+    # Recorder first so it sees everything; the plant last, it waits for its subscribers.
+    specs.sort(key=lambda s: (s.name != 'recorder', s.name == 'plant'))
+    wall_timeout = wall_timeout or max(120.0, 10.0 * scenario.duration)
+    started = time.monotonic()
+    nodes: dict[str, NodeProcess] = {}
+    failures: list[str] = []
+    try:
+        for spec in specs:
+            nodes[spec.name] = _start(scenario, spec, run_dir, bag_path, env)
+            if echo:
+                print(f'[runner] started {spec.name} ({spec.package}/{spec.executable}) '
+                      f'pid {nodes[spec.name].process.pid}', flush=True)
+        plant = nodes['plant']
+        while plant.process.poll() is None:
+            for name, node in nodes.items():
+                if name != 'plant' and node.process.poll() is not None:
+                    failures.append(f'{name}: exited early with code '
+                                    f'{node.process.returncode}\n{node.tail()}')
+            if failures:
+                break
+            if time.monotonic() - started > wall_timeout:
+                failures.append(f'plant: not finished after {wall_timeout:g} s of wall time')
+                break
+            time.sleep(0.05)
+    finally:
+        exit_codes = {}
+        # Let in-flight messages reach the recorder, then stop in order.
+        time.sleep(0.3)
+        order = [n for n in SHUTDOWN_ORDER if n in nodes]
+        order += [n for n in nodes if n not in order and n not in ('recorder', 'plant')]
+        order += [n for n in ('plant', 'recorder') if n in nodes]
+        for name in order:
+            exit_codes[name] = _stop(nodes[name], failures)
+    result = RunResult(run_dir=run_dir, bag_path=bag_path, exit_codes=exit_codes,
+                       failures=tuple(failures), wall_time=time.monotonic() - started)
+    if echo:
+        for name, code in exit_codes.items():
+            print(f'[runner] {name}: exit code {code}', flush=True)
+        for failure in result.failures:
+            print(f'[runner] FAILED {failure}', file=sys.stderr, flush=True)
+        print(f'[runner] {scenario.name}: {scenario.duration:g} s simulated in '
+              f'{result.wall_time:.1f} s wall; run folder {run_dir}', flush=True)
+    return result
+
+
+def _parse_override(text: str) -> tuple[str, Any]:
+    key, sep, value = text.partition('=')
+    if not sep or not key:
+        raise argparse.ArgumentTypeError(f'expected KEY=VALUE, got {text!r}')
+    return key, yaml.safe_load(value)
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Entry point of ``ros2 run flutter_bringup run_scenario``."""
+    parser = argparse.ArgumentParser(
+        prog='run_scenario', description='Run a flutter-str scenario as separate processes.')
+    parser.add_argument('scenario', help='scenario name (installed) or path to a YAML file')
+    parser.add_argument('--output', type=Path, default=Path('bags'),
+                        help='folder for run folders (default: ./bags)')
+    parser.add_argument('--duration', type=float, help='override the simulated duration [s]')
+    parser.add_argument('--seed', type=int, help='override the noise seed')
+    parser.add_argument('--set', dest='overrides', action='append', default=[],
+                        type=_parse_override, metavar='NODE.PARAM=VALUE',
+                        help='override a node parameter (repeatable)')
+    parser.add_argument('--no-record', action='store_true', help='do not run the recorder')
+    args = parser.parse_args(argv)
+    overrides = dict(args.overrides)
+    if args.duration is not None:
+        overrides['duration'] = args.duration
+    if args.seed is not None:
+        overrides['seed'] = args.seed
+    try:
+        scenario = load_scenario(find_scenario(args.scenario), overrides=overrides)
+        result = run_scenario(scenario, output_root=args.output, record=not args.no_record)
+    except ScenarioError as error:
+        print(f'run_scenario: {error}', file=sys.stderr)
+        return 2
+    return 0 if result.ok else 1
+
+
+if __name__ == '__main__':
+    raise SystemExit(main())

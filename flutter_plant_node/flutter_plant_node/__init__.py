@@ -1,0 +1,1 @@
+"""Plant node of flutter-str."""

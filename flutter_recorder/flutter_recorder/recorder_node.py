@@ -1,0 +1,314 @@
+"""Flight recorder node: writes the graph's topics, as received, into a rosbag2 MCAP bag.
+
+Subscriptions are raw (``raw=True``): the CDR bytes from DDS go to the bag unchanged. Each
+connection is stored with the QoS the graph's publishers offer (``flutter_node_common.graph``).
+The open chunk is flushed every ``flush_period`` seconds and whenever it exceeds
+``chunk_size`` bytes, which bounds what a SIGKILL loses; SIGINT and SIGTERM shut rclpy down
+and the bag is finished in ``finally``. The node publishes nothing.
+
+Parameters:
+    bag_path (string): output bag folder; must not exist. Default ``rosbag2_<UTC time>``.
+    topics (string[]): graph topics to record, by graph name (``modal_sensor``) or resolved
+        name (``/flutter/modal_sensor``); empty = every topic of the graph.
+    chunk_size (int, bytes): close a chunk when it exceeds this size. Default 32 KiB.
+    flush_period (double, s): close the open chunk at least this often. Default 1.0.
+    compression (string): chunk compression, ``none`` | ``zstd`` | ``lz4``. Default none.
+    metadata (string[]): ``key=value`` pairs stored as bag custom data (``user.<key>``).
+    scenario_file (string): scenario file whose text is stored in the bag. Default none.
+    software_version (string): version of the software under test, stored in the bag.
+"""
+
+from __future__ import annotations
+
+import sys
+import time
+from typing import TYPE_CHECKING
+
+import rclpy
+from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
+from rclpy.exceptions import ParameterUninitializedException
+from rclpy.executors import ExternalShutdownException
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from rclpy.signals import SignalHandlerOptions
+
+from flutter_node_common.graph import MODAL_SENSOR, TOPICS, TopicSpec, qos_for
+
+from .errors import BagWriteError, RecorderError, UnknownTopicError
+from .loss import LossReport
+from .qos import to_bag_qos
+from .session import LOSS_KEY, LOSS_RECORD, SESSION_RECORD, parse_key_values, session_data
+from .typestore import build_typestore, msg_schema
+from .writer import DEFAULT_CHUNK_SIZE, BagWriter, Compression
+
+if TYPE_CHECKING:
+    from collections.abc import Callable, Sequence
+
+    from .writer import Connection
+
+__all__ = ['RecorderNode', 'main', 'select_topics']
+
+_ERROR_LOG_PERIOD_S = 5.0
+
+
+def select_topics(
+    wanted: Sequence[str], resolve: Callable[[str], str]
+) -> list[tuple[TopicSpec, str]]:
+    """Return ``(spec, resolved name)`` of the graph topics to record.
+
+    Args:
+        wanted: Graph names or resolved names; empty selects every topic of the graph.
+        resolve: Resolves a graph name in the node's namespace.
+
+    Raises:
+        UnknownTopicError: A wanted topic is not a topic of the graph.
+
+    """
+    resolved = [(spec, resolve(spec.name)) for spec in TOPICS]
+    if not wanted:
+        return resolved
+    chosen: list[tuple[TopicSpec, str]] = []
+    for name in wanted:
+        match = next((r for r in resolved if name in {r[0].name, r[1]}), None)
+        if match is None:
+            known = ', '.join(r[1] for r in resolved)
+            msg = f'{name!r} is not a topic of the graph (known: {known})'
+            raise UnknownTopicError(msg)
+        if match not in chosen:
+            chosen.append(match)
+    return chosen
+
+
+class RecorderNode(Node):
+    """Record the graph's topics into a rosbag2 (v9, MCAP) bag."""
+
+    def __init__(self, **kwargs: object) -> None:
+        # No rosout publisher: the recorder publishes nothing (its log goes to the console).
+        super().__init__('flight_recorder', enable_rosout=False, **kwargs)  # type: ignore[arg-type]
+        read_only = {'read_only': True}
+        default_path = time.strftime('rosbag2_%Y_%m_%d-%H_%M_%S', time.gmtime())
+        self.declare_parameter(
+            'bag_path',
+            default_path,
+            ParameterDescriptor(description='output bag folder', **read_only),
+        )
+        self.declare_parameter(
+            'topics',
+            Parameter.Type.STRING_ARRAY,
+            ParameterDescriptor(description='graph topics to record; empty = all', **read_only),
+        )
+        self.declare_parameter(
+            'chunk_size',
+            DEFAULT_CHUNK_SIZE,
+            ParameterDescriptor(
+                description='chunk size cap [bytes]',
+                integer_range=[IntegerRange(from_value=1024, to_value=64 * 2**20, step=1)],
+                **read_only,
+            ),
+        )
+        self.declare_parameter(
+            'flush_period',
+            1.0,
+            ParameterDescriptor(
+                description='close the open chunk at least this often [s]',
+                floating_point_range=[FloatingPointRange(from_value=0.05, to_value=10.0)],
+                **read_only,
+            ),
+        )
+        self.declare_parameter(
+            'compression',
+            'none',
+            ParameterDescriptor(description='none | zstd | lz4', **read_only),
+        )
+        self.declare_parameter(
+            'metadata',
+            Parameter.Type.STRING_ARRAY,
+            ParameterDescriptor(description='key=value pairs stored in the bag', **read_only),
+        )
+        self.declare_parameter(
+            'scenario_file',
+            '',
+            ParameterDescriptor(description='scenario file stored in the bag', **read_only),
+        )
+        self.declare_parameter(
+            'software_version',
+            '',
+            ParameterDescriptor(description='version of the software under test', **read_only),
+        )
+
+        bag_path = self._str('bag_path')
+        compression_name = self._str('compression')
+        try:
+            compression = Compression(compression_name)
+        except ValueError:
+            msg = f'compression must be none, zstd or lz4, not {compression_name!r}'
+            raise RecorderError(msg) from None
+        selection = select_topics(self._str_array('topics'), self.resolve_topic_name)
+        session = session_data(
+            parameters=self._parameter_values(),
+            user=parse_key_values(self._str_array('metadata')),
+            scenario_file=self._str('scenario_file'),
+            software_version=self._str('software_version'),
+        )
+        typestore = build_typestore()
+
+        self._writer = BagWriter(
+            bag_path,
+            chunk_size=int(self.get_parameter('chunk_size').value),
+            compression=compression,
+        )
+        self._writer.open()
+        for key, value in session.items():
+            self._writer.set_custom_data(key, value)
+        self._writer.add_metadata(SESSION_RECORD, session)
+
+        sensor_name = next((name for spec, name in selection if spec == MODAL_SENSOR), '')
+        self._loss = LossReport(sensor_topic=sensor_name)
+        self._last_error_log = 0.0
+        self._closed = False
+        for spec, name in selection:
+            connection = self._writer.add_connection(
+                name, msg_schema(typestore, spec.msg_type), [to_bag_qos(qos_for(spec))]
+            )
+            self.create_subscription(
+                _message_class(spec.msg_type),
+                name,
+                self._make_callback(connection, is_sensor=spec == MODAL_SENSOR),
+                qos_for(spec),
+                raw=True,
+            )
+        self._writer.flush()
+        self._flush_timer = self.create_timer(
+            float(self.get_parameter('flush_period').value), self._flush
+        )
+        self.get_logger().info(
+            f'recording {len(selection)} topic(s) to {self._writer.path}: '
+            + ', '.join(name for _, name in selection)
+        )
+
+    # -- parameters ----------------------------------------------------------------------
+    def _str(self, name: str) -> str:
+        return str(self.get_parameter(name).value or '')
+
+    def _str_array(self, name: str) -> list[str]:
+        try:
+            value = self.get_parameter(name).value
+        except ParameterUninitializedException:  # declared by type, no default: empty
+            return []
+        return [str(v) for v in value] if value else []
+
+    def _parameter_values(self) -> dict[str, object]:
+        values: dict[str, object] = {}
+        for name in self._parameter_names():
+            try:
+                value = self.get_parameter(name).value
+            except ParameterUninitializedException:
+                value = []
+            values[name] = list(value) if isinstance(value, (list, tuple)) else value
+        return values
+
+    def _parameter_names(self) -> list[str]:
+        return [*sorted(n for n in self._parameters if n != 'use_sim_time'), 'use_sim_time']
+
+    # -- recording -----------------------------------------------------------------------
+    def _make_callback(self, connection: Connection, *, is_sensor: bool) -> Callable[[bytes], None]:
+        writer, loss, clock = self._writer, self._loss, self.get_clock()
+        topic = connection.topic
+
+        def on_message(data: bytes) -> None:
+            stamp = clock.now().nanoseconds
+            try:
+                writer.write(connection, stamp, data)
+            except BagWriteError as err:
+                loss.write_failed(topic)
+                self._log_error(f'message on {topic} not written: {err}')
+            if is_sensor:
+                loss.observe_sensor(data, stamp)
+
+        return on_message
+
+    def _flush(self) -> None:
+        try:
+            self._writer.flush()
+        except BagWriteError as err:
+            self._log_error(str(err))
+
+    def _log_error(self, text: str) -> None:
+        now = time.monotonic()
+        if now - self._last_error_log >= _ERROR_LOG_PERIOD_S:
+            self._last_error_log = now
+            self.get_logger().error(text)
+
+    @property
+    def loss_report(self) -> LossReport:
+        """Losses seen so far."""
+        return self._loss
+
+    @property
+    def writer(self) -> BagWriter:
+        """The bag writer."""
+        return self._writer
+
+    def close(self) -> None:
+        """Finish the bag: store and log the loss report, write indexes and metadata.yaml."""
+        if self._closed:
+            return
+        self._closed = True
+        self.destroy_timer(self._flush_timer)
+        report = self._loss.as_dict()
+        import yaml  # noqa: PLC0415 (only on close)
+
+        text = yaml.safe_dump(report, sort_keys=False).strip()
+        try:
+            self._writer.set_custom_data(LOSS_KEY, text)
+            self._writer.add_metadata(LOSS_RECORD, {'report': text})
+        except BagWriteError as err:
+            self.get_logger().error(f'loss report not stored: {err}')
+        self._writer.close()
+        counts = ', '.join(
+            f'{c.topic}={self._writer.count(c.channel_id)}' for c in self._writer.connections
+        )
+        log = self.get_logger().info if self._loss.lossless else self.get_logger().warning
+        log(
+            f'bag {self._writer.path} closed: {self._writer.message_count} messages ({counts}); '
+            f'loss: {self._loss.summary()}'
+        )
+
+    def destroy_node(self) -> None:
+        """Finish the bag, then destroy the node."""
+        self.close()
+        super().destroy_node()
+
+
+def _message_class(msgtype: str) -> type:
+    """Import the Python class of ``pkg/msg/Name``."""
+    import importlib  # noqa: PLC0415
+
+    package, _, name = msgtype.split('/')
+    return getattr(importlib.import_module(f'{package}.msg'), name)
+
+
+def main(args: list[str] | None = None) -> int:
+    """Run the recorder until SIGINT or SIGTERM; return the process exit code."""
+    # rclpy's own handlers for both signals shut the context down, which wakes the executor
+    # even while it waits inside rcl_wait (a Python-level handler would only run later).
+    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.ALL)
+    node: RecorderNode | None = None
+    code = 0
+    try:
+        node = RecorderNode()
+        rclpy.spin(node)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    except RecorderError as err:
+        print(f'recorder: error: {err}', file=sys.stderr)
+        code = 1
+    finally:
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return code
+
+
+if __name__ == '__main__':
+    sys.exit(main())

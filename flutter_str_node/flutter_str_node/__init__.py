@@ -1,0 +1,1 @@
+"""Self-tuning regulator node of flutter-str."""

@@ -1,0 +1,239 @@
+"""STR node: one self-tuning-regulator step per sensor sample.
+
+Subscribes to the modal sensor, calls ``flutter_core.SelfTuningRegulator.step`` and publishes
+the aileron command and the STR state. All mathematics lives in flutter_core; this node holds
+parameters, QoS and messages.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import replace
+from typing import TYPE_CHECKING, Any
+
+from rcl_interfaces.msg import SetParametersResult
+from rclpy.node import Node
+
+from flutter_core import (
+    ArmaxModel,
+    ConfigurationError,
+    ControllerMode,
+    NonFiniteInputError,
+    P0Choice,
+    SelfTuningRegulator,
+    StrConfig,
+)
+from flutter_msgs.msg import AileronCommand, ModalSensorSample, StoresReleaseEvent, StrState
+from flutter_msgs.srv import SetControllerMode
+from flutter_node_common.graph import (
+    AILERON_COMMAND,
+    MODAL_SENSOR,
+    SET_CONTROLLER_MODE_SERVICE,
+    STORES_RELEASE,
+    STR_STATE,
+    qos_for,
+)
+from flutter_node_common.parameters import declare, float_range
+from flutter_node_common.runtime import run_node
+
+if TYPE_CHECKING:
+    from rclpy.parameter import Parameter
+
+__all__ = ['StrNode', 'main']
+
+MODE_NAMES = {
+    'open_loop': ControllerMode.OPEN_LOOP,
+    'fixed_gain': ControllerMode.FIXED_GAIN,
+    'adaptive': ControllerMode.ADAPTIVE,
+}
+_MODE_TO_MSG = {
+    ControllerMode.OPEN_LOOP: AileronCommand.MODE_OPEN_LOOP,
+    ControllerMode.FIXED_GAIN: AileronCommand.MODE_FIXED_GAIN,
+    ControllerMode.ADAPTIVE: AileronCommand.MODE_ADAPTIVE,
+}
+_MSG_TO_MODE = {value: mode for mode, value in _MODE_TO_MSG.items()}
+_P0_NAMES = {choice.name.lower(): choice for choice in P0Choice}
+_CONFIG_PARAMETERS = ('lambda_prime', 'beta', 'b0_bar', 'theta0', 'p0_choice', 'trace_limit',
+                      'actuator_limit', 'release_beta_min', 'design_a1', 'design_a2',
+                      'design_b0', 'design_b1')
+
+
+class StrNode(Node):
+    """Adapter between DDS and the plain-Python self-tuning regulator."""
+
+    def __init__(self) -> None:
+        super().__init__('str')
+        self._declare_parameters()
+        values = {name: self.get_parameter(name).value for name in _CONFIG_PARAMETERS}
+        config = config_from_parameters(values)  # a bad start-up value fails loudly here
+        mode = parse_mode(self.get_parameter('mode').value)
+        self._str = SelfTuningRegulator(config, mode=mode)
+        self._last_sequence = -1
+        self._rejected = 0
+        self._release_stamps: set[tuple[int, int]] = set()
+        self._samples_since_release = -1
+
+        self._command_pub = self.create_publisher(AileronCommand, AILERON_COMMAND.name,
+                                                  qos_for(AILERON_COMMAND))
+        self._state_pub = self.create_publisher(StrState, STR_STATE.name, qos_for(STR_STATE))
+        self.create_subscription(ModalSensorSample, MODAL_SENSOR.name, self._on_sample,
+                                 qos_for(MODAL_SENSOR))
+        self.create_subscription(StoresReleaseEvent, STORES_RELEASE.name,
+                                 self._on_stores_release, qos_for(STORES_RELEASE))
+        self.create_service(SetControllerMode, SET_CONTROLLER_MODE_SERVICE, self._on_set_mode)
+        self.add_on_set_parameters_callback(self._validate_parameters)
+        self.get_logger().info(
+            f'STR: mode {mode.name}, lambda_prime {config.lambda_prime:g}, beta {config.beta:g},'
+            f' P0 {config.p0_choice.name}, trace limit {config.trace_limit}')
+
+    # -- parameters -------------------------------------------------------------------------
+    def _declare_parameters(self) -> None:
+        defaults = StrConfig()
+        model = defaults.design_model
+        declare(self, 'mode', 'fixed_gain', 'Controller mode at start-up',
+                constraints='open_loop, fixed_gain or adaptive')
+        declare(self, 'lambda_prime', defaults.lambda_prime,
+                "Control weighting lambda' of the GMV cost (2.6) [g/rad]",
+                value_range=float_range(0.0, 10.0))
+        declare(self, 'beta', defaults.beta, 'Nominal RLS forgetting factor beta [-]',
+                value_range=float_range(0.5, 1.0))
+        declare(self, 'b0_bar', 0.0,
+                'Fixed leading control coefficient b0_bar [g/rad]; 0 = the design model b0')
+        declare(self, 'theta0', [0.0],
+                'Initial estimate [f0, f1, g1/g0, g2/g0]; [0.0] = from the GMV design')
+        declare(self, 'p0_choice', defaults.p0_choice.name.lower(),
+                'Initial RLS covariance', constraints=', '.join(_P0_NAMES))
+        declare(self, 'trace_limit', defaults.trace_limit or 0.0,
+                'Wind-up safeguard: bound on trace(P); 0 disables it (the raw algorithm)',
+                value_range=float_range(0.0, 1e9))
+        declare(self, 'actuator_limit', defaults.actuator_limit, 'Aileron limit [rad]',
+                value_range=float_range(1e-4, 1.0))
+        declare(self, 'release_beta_min', defaults.release_beta_min,
+                'Smallest beta of the stores-release schedule (beta_p = 1 - 1/(p+1)) [-]',
+                value_range=float_range(0.01, 1.0))
+        declare(self, 'design_a1', model.a1, 'Design model a1 [-]')
+        declare(self, 'design_a2', model.a2, 'Design model a2 [-]')
+        declare(self, 'design_b0', model.b0, 'Design model b0 [g/rad]')
+        declare(self, 'design_b1', model.b1, 'Design model b1 [g/rad]')
+
+    def _validate_parameters(self, parameters: list[Parameter]) -> SetParametersResult:
+        """Accept a change only if it gives a valid configuration; then apply it."""
+        changes = {p.name: p.value for p in parameters}
+        try:
+            mode = parse_mode(changes['mode']) if 'mode' in changes else None
+            if set(changes) & set(_CONFIG_PARAMETERS):
+                values = {name: self.get_parameter(name).value for name in _CONFIG_PARAMETERS}
+                values.update({k: v for k, v in changes.items() if k in _CONFIG_PARAMETERS})
+                config = config_from_parameters(values)
+                self._str.reconfigure(config)
+            if mode is not None:
+                self._str.set_mode(mode)
+        except (ConfigurationError, ValueError, TypeError) as error:
+            self.get_logger().warning(f'parameter change rejected: {error}')
+            return SetParametersResult(successful=False, reason=str(error))
+        return SetParametersResult(successful=True)
+
+    # -- the loop ---------------------------------------------------------------------------
+    def _on_sample(self, msg: ModalSensorSample) -> None:
+        if msg.sequence <= self._last_sequence:
+            self._reject(msg, f'out of order (last {self._last_sequence})')
+            return
+        try:
+            step = self._str.step(msg.y)
+        except NonFiniteInputError as error:
+            self._reject(msg, str(error))
+            return
+        self._last_sequence = msg.sequence
+        if self._samples_since_release >= 0:
+            self._samples_since_release += 1
+        command = AileronCommand(
+            sample_stamp=msg.header.stamp, sample_sequence=msg.sequence,
+            commanded=step.u_commanded, applied=step.u_applied, saturated=step.saturated,
+            mode=_MODE_TO_MSG[step.mode],
+        )
+        command.header.stamp = self.get_clock().now().to_msg()
+        command.header.frame_id = 'aileron'
+        self._command_pub.publish(command)
+        state = StrState(
+            sample_index=msg.sequence, theta=list(step.theta), beta=step.beta,
+            samples_since_release=self._samples_since_release, p_trace=step.p_trace,
+            p_diagonal=list(step.p_diagonal), prediction_error=step.prediction_error,
+            adaptation_enabled=step.adapting, mode=_MODE_TO_MSG[step.mode],
+            rejected_samples=self._rejected,
+        )
+        state.header = command.header
+        self._state_pub.publish(state)
+
+    def _reject(self, msg: ModalSensorSample, why: str) -> None:
+        self._rejected += 1
+        self.get_logger().warning(f'sensor sample {msg.sequence} dropped: {why} '
+                                  f'({self._rejected} dropped so far)')
+
+    def _on_stores_release(self, msg: StoresReleaseEvent) -> None:
+        key = (msg.header.stamp.sec, msg.header.stamp.nanosec)
+        if key in self._release_stamps:
+            return  # the same latched event seen again
+        self._release_stamps.add(key)
+        self._str.start_stores_release()
+        self._samples_since_release = 0
+        self.get_logger().info(f'stores release at sample {msg.sample_index}: beta schedule '
+                               'started')
+
+    def _on_set_mode(self, request: SetControllerMode.Request,
+                     response: SetControllerMode.Response) -> SetControllerMode.Response:
+        response.previous_mode = _MODE_TO_MSG[self._str.mode]
+        mode = _MSG_TO_MODE.get(request.mode)
+        if mode is None:
+            response.success = False
+            response.message = f'unknown mode {request.mode}; expected 0, 1 or 2'
+            return response
+        self._str.set_mode(mode)
+        response.success = True
+        response.message = f'mode {mode.name}'
+        self.get_logger().info(f'controller mode -> {mode.name} at sample '
+                               f'{self._last_sequence}')
+        return response
+
+
+def parse_mode(name: Any) -> ControllerMode:
+    """Return the controller mode named by a parameter value."""
+    try:
+        return MODE_NAMES[str(name)]
+    except KeyError:
+        raise ValueError(f'mode must be one of {", ".join(MODE_NAMES)}, not {name!r}') from None
+
+
+def config_from_parameters(values: dict[str, Any]) -> StrConfig:
+    """Build and validate an ``StrConfig`` from parameter values (raises ConfigurationError)."""
+    p0_name = str(values['p0_choice'])
+    if p0_name not in _P0_NAMES:
+        raise ConfigurationError(f'p0_choice must be one of {", ".join(_P0_NAMES)}, '
+                                 f'not {p0_name!r}')
+    theta0 = [float(v) for v in values['theta0']]
+    if theta0 != [0.0] and len(theta0) != 4:
+        raise ConfigurationError(f'theta0 needs 4 values, got {len(theta0)}')
+    if not all(math.isfinite(v) for v in theta0):
+        raise ConfigurationError('theta0 must be finite')
+    model = ArmaxModel(a1=values['design_a1'], a2=values['design_a2'],
+                       b0=values['design_b0'], b1=values['design_b1'])
+    return replace(
+        StrConfig(),
+        design_model=model,
+        lambda_prime=float(values['lambda_prime']),
+        beta=float(values['beta']),
+        b0_bar=float(values['b0_bar']) or None,
+        theta0=tuple(theta0) if len(theta0) == 4 else None,
+        p0_choice=_P0_NAMES[p0_name],
+        trace_limit=float(values['trace_limit']) or None,
+        actuator_limit=float(values['actuator_limit']),
+        release_beta_min=float(values['release_beta_min']),
+    )
+
+
+def main(args: list[str] | None = None) -> int:
+    """Entry point of ``ros2 run flutter_str_node str``."""
+    return run_node(StrNode, args)
+
+
+if __name__ == '__main__':
+    raise SystemExit(main())

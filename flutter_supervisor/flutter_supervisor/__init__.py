@@ -1,0 +1,1 @@
+"""Supervisor node of flutter-str."""

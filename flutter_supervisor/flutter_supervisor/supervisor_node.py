@@ -1,0 +1,218 @@
+"""Supervisor node: the emulated flight-management side of the flutter loop.
+
+* stores release, on a schedule (``stores_release_time``) or on request (``release_stores``
+  service): publishes a StoresReleaseEvent, which the plant (coefficients change) and the STR
+  (beta schedule) act on;
+* mode switch: asks the STR for ADAPTIVE mode once V/Vf reaches ``adaptive_onset_speed_ratio``;
+* divergence and controller-loss watch: publishes ``/diagnostics`` at 1 Hz and on change.
+
+Every action is published as a SupervisorEvent.
+"""
+
+from __future__ import annotations
+
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from rclpy.node import Node
+
+from flutter_msgs.msg import (
+    AileronCommand,
+    FlightCondition,
+    ModalSensorSample,
+    StoresReleaseEvent,
+    SupervisorEvent,
+)
+from flutter_msgs.srv import ReleaseStores, SetControllerMode
+from flutter_node_common.graph import (
+    AILERON_COMMAND,
+    DIAGNOSTICS_TOPIC,
+    FLIGHT_CONDITION,
+    MODAL_SENSOR,
+    RELEASE_STORES_SERVICE,
+    SET_CONTROLLER_MODE_SERVICE,
+    STORES_RELEASE,
+    SUPERVISOR_EVENTS,
+    qos_for,
+)
+from flutter_node_common.parameters import declare, float_range, int_range
+from flutter_node_common.runtime import run_node
+from flutter_supervisor.watch import Health, LoopWatch
+
+__all__ = ['SupervisorNode', 'main']
+
+
+class SupervisorNode(Node):
+    """Stores release, controller-mode management and health of the flutter loop."""
+
+    def __init__(self) -> None:
+        super().__init__('supervisor')
+        self._release_time = declare(
+            self, 'stores_release_time', -1.0,
+            'Release the stores at this simulated time [s]; negative = only on request')
+        self._onset_ratio = declare(
+            self, 'adaptive_onset_speed_ratio', 1.0,
+            'Switch the STR to adaptive when V/Vf reaches this; 0 = never',
+            value_range=float_range(0.0, 3.0))
+        self._watch = LoopWatch(
+            window=declare(self, 'watch_window_samples', 100,
+                           'Samples in the divergence-watch window',
+                           value_range=int_range(1, 100000)),
+            rms_y_limit=declare(self, 'divergence_rms_y', 2.0,
+                                'Rms y over the window that counts as divergence [g]',
+                                value_range=float_range(0.0, 1e6)),
+            saturation_limit=declare(self, 'divergence_saturation', 0.5,
+                                     'Share of saturated commands that counts as divergence',
+                                     value_range=float_range(0.0, 1.0)),
+            loss_after=declare(self, 'controller_loss_samples', 10,
+                               'Sensor samples without a command that declare the STR lost',
+                               value_range=int_range(1, 100000)),
+        )
+        self._sample_index = 0
+        self._dt = 0.01
+        self._speed_ratio = 0.0
+        self._stores_released = False
+        self._str_mode: int | None = None
+        self._mode_request_pending = False
+        self._mode_switched = False
+        self._health = Health.OK
+        self._lost = False
+
+        self._release_pub = self.create_publisher(StoresReleaseEvent, STORES_RELEASE.name,
+                                                  qos_for(STORES_RELEASE))
+        self._event_pub = self.create_publisher(SupervisorEvent, SUPERVISOR_EVENTS.name,
+                                                qos_for(SUPERVISOR_EVENTS))
+        self._diagnostics_pub = self.create_publisher(DiagnosticArray, DIAGNOSTICS_TOPIC.name,
+                                                      qos_for(DIAGNOSTICS_TOPIC))
+        self.create_subscription(ModalSensorSample, MODAL_SENSOR.name, self._on_sample,
+                                 qos_for(MODAL_SENSOR))
+        self.create_subscription(AileronCommand, AILERON_COMMAND.name, self._on_command,
+                                 qos_for(AILERON_COMMAND))
+        self.create_subscription(FlightCondition, FLIGHT_CONDITION.name, self._on_condition,
+                                 qos_for(FLIGHT_CONDITION))
+        self.create_service(ReleaseStores, RELEASE_STORES_SERVICE, self._on_release_request)
+        self._mode_client = self.create_client(SetControllerMode, SET_CONTROLLER_MODE_SERVICE)
+        self.create_timer(1.0, self._publish_diagnostics)  # node clock: sim time in lockstep
+
+    # -- inputs -----------------------------------------------------------------------------
+    def _on_sample(self, msg: ModalSensorSample) -> None:
+        self._sample_index = msg.sequence
+        self._watch.on_sample(msg.y)
+        if (self._release_time >= 0.0 and not self._stores_released
+                and msg.sequence * self._dt >= self._release_time - 1e-9):
+            self._release(StoresReleaseEvent.SOURCE_SCHEDULE,
+                          f'scheduled at t = {self._release_time:g} s')
+        self._check_health()
+
+    def _on_command(self, msg: AileronCommand) -> None:
+        self._watch.on_command(msg.saturated)
+        self._str_mode = msg.mode
+        self._maybe_switch_mode()
+
+    def _on_condition(self, msg: FlightCondition) -> None:
+        self._speed_ratio = msg.speed_ratio
+        if msg.dt > 0.0:
+            self._dt = msg.dt
+        self._maybe_switch_mode()
+
+    # -- stores release ---------------------------------------------------------------------
+    def _on_release_request(self, request: ReleaseStores.Request,
+                            response: ReleaseStores.Response) -> ReleaseStores.Response:
+        response.sample_index = self._sample_index
+        if self._stores_released:
+            response.accepted = False
+            response.message = 'stores already released'
+            return response
+        self._release(StoresReleaseEvent.SOURCE_REQUEST, request.reason or 'requested')
+        response.accepted = True
+        response.message = f'stores released at sample {self._sample_index}'
+        return response
+
+    def _release(self, source: int, reason: str) -> None:
+        self._stores_released = True
+        event = StoresReleaseEvent(sample_index=self._sample_index, source=source, reason=reason)
+        event.header.stamp = self.get_clock().now().to_msg()
+        self._release_pub.publish(event)
+        self._event(SupervisorEvent.ACTION_STORES_RELEASE, f'stores release: {reason}')
+
+    # -- mode management --------------------------------------------------------------------
+    def _maybe_switch_mode(self) -> None:
+        if (self._onset_ratio <= 0.0 or self._mode_switched or self._mode_request_pending
+                or self._str_mode != AileronCommand.MODE_FIXED_GAIN
+                or self._speed_ratio < self._onset_ratio):
+            return
+        if not self._mode_client.service_is_ready():
+            return
+        self._mode_request_pending = True
+        request = SetControllerMode.Request(mode=AileronCommand.MODE_ADAPTIVE)
+        future = self._mode_client.call_async(request)
+        future.add_done_callback(self._on_mode_switched)
+
+    def _on_mode_switched(self, future) -> None:
+        self._mode_request_pending = False
+        response = future.result()
+        if response is None or not response.success:
+            detail = response.message if response is not None else 'no response'
+            self.get_logger().error(f'mode switch failed: {detail}')
+            return
+        self._mode_switched = True
+        self._event(SupervisorEvent.ACTION_MODE_SWITCH,
+                    f'ADAPTIVE at V/Vf = {self._speed_ratio:.3f}',
+                    mode=AileronCommand.MODE_ADAPTIVE)
+
+    # -- health -----------------------------------------------------------------------------
+    def _check_health(self) -> None:
+        lost = self._watch.controller_lost
+        if lost != self._lost:
+            self._lost = lost
+            if lost:
+                self._event(SupervisorEvent.ACTION_CONTROLLER_LOST,
+                            f'no command for {self._watch.samples_without_command} samples')
+            else:
+                self._event(SupervisorEvent.ACTION_CONTROLLER_BACK, 'commands resumed')
+        health = self._watch.health
+        if health != self._health:
+            was_diverging = self._health != Health.OK
+            self._health = health
+            if health != Health.OK and not was_diverging:
+                self._event(SupervisorEvent.ACTION_DIVERGENCE, self._health_text())
+            elif health == Health.OK:
+                self._event(SupervisorEvent.ACTION_RECOVERED, self._health_text())
+            self._publish_diagnostics()
+
+    def _health_text(self) -> str:
+        return (f'rms y {self._watch.rms_y:.3f} g, saturated '
+                f'{100 * self._watch.saturation_fraction:.0f} %, '
+                f'{"controller lost" if self._watch.controller_lost else "controller alive"}')
+
+    def _publish_diagnostics(self) -> None:
+        status = DiagnosticStatus(
+            level=bytes([int(self._health)]), name='flutter_str: loop', hardware_id='flutter',
+            message=self._health_text(),
+            values=[
+                KeyValue(key='rms_y_g', value=f'{self._watch.rms_y:.6g}'),
+                KeyValue(key='saturation_fraction',
+                         value=f'{self._watch.saturation_fraction:.4f}'),
+                KeyValue(key='controller_lost', value=str(self._watch.controller_lost)),
+                KeyValue(key='speed_ratio', value=f'{self._speed_ratio:.4f}'),
+                KeyValue(key='stores_released', value=str(self._stores_released)),
+                KeyValue(key='sample_index', value=str(self._sample_index)),
+            ],
+        )
+        array = DiagnosticArray(status=[status])
+        array.header.stamp = self.get_clock().now().to_msg()
+        self._diagnostics_pub.publish(array)
+
+    def _event(self, action: int, detail: str, *, mode: int = 0) -> None:
+        event = SupervisorEvent(sample_index=self._sample_index, action=action, mode=mode,
+                                detail=detail)
+        event.header.stamp = self.get_clock().now().to_msg()
+        self._event_pub.publish(event)
+        self.get_logger().info(f'event at sample {self._sample_index}: {detail}')
+
+
+def main(args: list[str] | None = None) -> int:
+    """Entry point of ``ros2 run flutter_supervisor supervisor``."""
+    return run_node(SupervisorNode, args)
+
+
+if __name__ == '__main__':
+    raise SystemExit(main())
