@@ -14,7 +14,7 @@ setup(
     zip_safe=True,
     maintainer='flutter-str maintainers',
     maintainer_email='maintainers@flutter-str.dev',
-    description='Offline analysis of flutter-str runs: metrics, the paper's figures and a per-run report from bags, and re-drive of the STR core.',
+    description='Offline analysis of flutter-str runs: metrics, the paper figures and a per-run report from bags, and re-drive of the STR core.',
     license='Apache-2.0',
     entry_points={
         'console_scripts': [

@@ -11,7 +11,10 @@ setup(
     data_files=[
         ('share/ament_index/resource_index/packages', ['resource/' + package_name]),
         ('share/' + package_name, ['package.xml']),
-        ('share/' + package_name + '/scenarios', [str(p) for p in sorted(Path('scenarios').glob('*.yaml'))]),
+        (
+            'share/' + package_name + '/scenarios',
+            [str(p) for p in sorted(Path('scenarios').glob('*.yaml'))],
+        ),
     ],
     install_requires=['setuptools'],
     zip_safe=True,

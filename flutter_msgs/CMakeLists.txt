@@ -13,6 +13,7 @@ rosidl_generate_interfaces(${PROJECT_NAME}
   "msg/FlightCondition.msg"
   "msg/StoresReleaseEvent.msg"
   "msg/SupervisorEvent.msg"
+  "msg/SupervisorStatus.msg"
   "msg/PlantStatus.msg"
   "srv/ReleaseStores.srv"
   "srv/SetControllerMode.srv"

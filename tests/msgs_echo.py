@@ -24,8 +24,9 @@ MESSAGE_TYPES = (
     'SupervisorEvent',
     'PlantStatus',
 )
-QOS = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE,
-                 durability=DurabilityPolicy.VOLATILE)
+QOS = QoSProfile(
+    depth=10, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE
+)
 
 
 class EchoNode(Node):

@@ -65,7 +65,10 @@ def _assert_equal(sent: Any, got: Any, where: str) -> None:
 def test_every_field_round_trips_between_processes(ros_domain: int, ros_env: dict) -> None:
     echo = subprocess.Popen(
         [sys.executable, str(Path(__file__).with_name('msgs_echo.py'))],
-        env=ros_env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
+        env=ros_env,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.STDOUT,
+        text=True,
     )
     context = Context()
     rclpy.init(context=context, domain_id=ros_domain)
@@ -78,16 +81,17 @@ def test_every_field_round_trips_between_processes(ros_domain: int, ros_env: dic
         for name in MESSAGE_TYPES:
             msg_type = getattr(flutter_msg, name)
             publishers[name] = node.create_publisher(msg_type, f'smoke/{name}', QOS)
-            node.create_subscription(msg_type, f'smoke/{name}/echo',
-                                     received[name].append, QOS)
+            node.create_subscription(msg_type, f'smoke/{name}/echo', received[name].append, QOS)
 
         deadline = time.monotonic() + DISCOVERY_TIMEOUT_S
         while not all(p.get_subscription_count() > 0 for p in publishers.values()) or not all(
             node.count_publishers(f'smoke/{name}/echo') > 0 for name in MESSAGE_TYPES
         ):
             if time.monotonic() > deadline or echo.poll() is not None:
-                pytest.fail(f'echo process not discovered within {DISCOVERY_TIMEOUT_S} s '
-                            f'(domain {ros_domain}, exit code {echo.poll()})')
+                pytest.fail(
+                    f'echo process not discovered within {DISCOVERY_TIMEOUT_S} s '
+                    f'(domain {ros_domain}, exit code {echo.poll()})'
+                )
             executor.spin_once(timeout_sec=0.05)
 
         sent = {}

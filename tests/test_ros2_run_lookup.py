@@ -21,8 +21,10 @@ def _declared_executables() -> list[tuple[str, str]]:
     for setup_py in sorted(REPO.glob('*/setup.py')):
         tree = ast.parse(setup_py.read_text())
         for node in ast.walk(tree):
-            if isinstance(node, ast.Constant) and isinstance(node.value, str) and (
-                ' = ' in node.value and ':' in node.value
+            if (
+                isinstance(node, ast.Constant)
+                and isinstance(node.value, str)
+                and (' = ' in node.value and ':' in node.value)
             ):
                 found.append((setup_py.parent.name, node.value.split(' = ')[0].strip()))
     return found
@@ -33,8 +35,13 @@ EXECUTABLES = _declared_executables()
 
 def test_every_node_package_declares_executables() -> None:
     packages = {package for package, _ in EXECUTABLES}
-    assert {'flutter_plant_node', 'flutter_str_node', 'flutter_supervisor',
-            'flutter_recorder', 'flutter_bringup'} <= packages
+    assert {
+        'flutter_plant_node',
+        'flutter_str_node',
+        'flutter_supervisor',
+        'flutter_recorder',
+        'flutter_bringup',
+    } <= packages
 
 
 @pytest.mark.parametrize(('package', 'executable'), EXECUTABLES)

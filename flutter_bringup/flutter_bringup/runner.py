@@ -18,7 +18,7 @@ import sys
 import time
 from dataclasses import dataclass
 from pathlib import Path
-from typing import IO, Any
+from typing import IO, TYPE_CHECKING, Any
 
 import yaml
 from ament_index_python.packages import PackageNotFoundError, get_package_prefix
@@ -32,10 +32,19 @@ from flutter_bringup.scenario import (
     load_scenario,
 )
 
-__all__ = ['NodeProcess', 'RunResult', 'main', 'run_scenario']
+if TYPE_CHECKING:
+    from collections.abc import Callable
+
+__all__ = ['NodeProcess', 'RunResult', 'last_run_dir', 'main', 'run_scenario']
 
 SHUTDOWN_ORDER = ('supervisor', 'str')  # then any other node, then the recorder
 STOP_TIMEOUT_S = 15.0
+_last_run_dir: list[Path] = []
+
+
+def last_run_dir() -> Path | None:
+    """The run folder of the last run started by this process."""
+    return _last_run_dir[-1] if _last_run_dir else None
 
 
 @dataclass
@@ -74,22 +83,26 @@ def executable_path(package: str, executable: str) -> Path:
     try:
         prefix = Path(get_package_prefix(package))
     except PackageNotFoundError as error:
-        raise ScenarioError(f'package {package!r} is not in the ament index; build the '
-                            'workspace and source its setup.bash') from error
+        raise ScenarioError(
+            f'package {package!r} is not in the ament index; build the '
+            'workspace and source its setup.bash'
+        ) from error
     path = prefix / 'lib' / package / executable
     if not os.access(path, os.X_OK):
         raise ScenarioError(f'ros2 run {package} {executable}: no executable at {path}')
     return path
 
 
-def node_parameters(scenario: Scenario, spec: NodeSpec, bag_path: Path | None) -> dict[str, Any]:
+def node_parameters(
+    scenario: Scenario, spec: NodeSpec, bag_path: Path | None, *, started: set[str]
+) -> dict[str, Any]:
     """The node's parameters with the run-wide settings filled in."""
     parameters = dict(spec.parameters)
     if spec.name == 'plant':
         parameters.update(lockstep=scenario.lockstep, duration=scenario.duration)
+        parameters.setdefault('lockstep_supervisor_gate', 'supervisor' in started)
         parameters.setdefault('seed', scenario.seed)
-        parameters.setdefault('wait_for_subscribers',
-                              sum(scenario.node(n) is not None for n in SENSOR_SUBSCRIBERS))
+        parameters.setdefault('wait_for_subscribers', sum(n in started for n in SENSOR_SUBSCRIBERS))
     else:
         parameters['use_sim_time'] = scenario.lockstep
     if spec.name == 'recorder' and bag_path is not None:
@@ -98,20 +111,37 @@ def node_parameters(scenario: Scenario, spec: NodeSpec, bag_path: Path | None) -
     return parameters
 
 
-def _start(scenario: Scenario, spec: NodeSpec, run_dir: Path, bag_path: Path | None,
-           env: dict[str, str]) -> NodeProcess:
+def _start(
+    scenario: Scenario,
+    spec: NodeSpec,
+    *,
+    run_dir: Path,
+    bag_path: Path | None,
+    env: dict[str, str],
+    started: set[str],
+) -> NodeProcess:
     params_file = run_dir / 'params' / f'{spec.name}.yaml'
     params_file.parent.mkdir(parents=True, exist_ok=True)
-    params = {'/**': {'ros__parameters': node_parameters(scenario, spec, bag_path)}}
+    params = {
+        '/**': {'ros__parameters': node_parameters(scenario, spec, bag_path, started=started)}
+    }
     params_file.write_text(yaml.safe_dump(params, sort_keys=False))
     log_path = run_dir / 'logs' / f'{spec.name}.log'
     log_path.parent.mkdir(parents=True, exist_ok=True)
     log_file = log_path.open('wb')
-    command = [str(executable_path(spec.package, spec.executable)), '--ros-args',
-               '-r', f'__ns:={scenario.namespace}', '-r', f'__node:={spec.name}',
-               '--params-file', str(params_file)]
-    process = subprocess.Popen(command, stdout=log_file, stderr=subprocess.STDOUT, env=env,
-                               start_new_session=True)
+    command = [
+        str(executable_path(spec.package, spec.executable)),
+        '--ros-args',
+        '-r',
+        f'__ns:={scenario.namespace}',
+        '-r',
+        f'__node:={spec.name}',
+        '--params-file',
+        str(params_file),
+    ]
+    process = subprocess.Popen(
+        command, stdout=log_file, stderr=subprocess.STDOUT, env=env, start_new_session=True
+    )
     return NodeProcess(spec=spec, process=process, log_path=log_path, log_file=log_file)
 
 
@@ -123,8 +153,9 @@ def _stop(node: NodeProcess, failures: list[str]) -> int:
         except subprocess.TimeoutExpired:
             node.process.kill()
             node.process.wait()
-            failures.append(f'{node.spec.name}: did not stop within {STOP_TIMEOUT_S:g} s of '
-                            'SIGINT; killed')
+            failures.append(
+                f'{node.spec.name}: did not stop within {STOP_TIMEOUT_S:g} s of SIGINT; killed'
+            )
     code = node.process.returncode
     if code != 0 and not any(f.startswith(f'{node.spec.name}:') for f in failures):
         failures.append(f'{node.spec.name}: exit code {code}\n{node.tail()}')
@@ -132,13 +163,21 @@ def _stop(node: NodeProcess, failures: list[str]) -> int:
     return code
 
 
-def run_scenario(scenario: Scenario, *, output_root: Path, record: bool = True,
-                 wall_timeout: float | None = None, env: dict[str, str] | None = None,
-                 echo: bool = True) -> RunResult:
+def run_scenario(
+    scenario: Scenario,
+    *,
+    output_root: Path,
+    record: bool = True,
+    wall_timeout: float | None = None,
+    env: dict[str, str] | None = None,
+    echo: bool = True,
+    on_started: Callable[[dict[str, NodeProcess]], None] | None = None,
+) -> RunResult:
     """Run a scenario to the end; return what happened."""
     stamp = dt.datetime.now(tz=dt.UTC).strftime('%Y%m%dT%H%M%S')
     run_dir = output_root / f'{scenario.name}-{stamp}-{os.getpid()}'
     run_dir.mkdir(parents=True)
+    _last_run_dir.append(run_dir)
     (run_dir / 'scenario.yaml').write_text(scenario.text)
     bag_path = run_dir / 'bag' if record and scenario.node('recorder') is not None else None
     env = dict(os.environ if env is None else env)
@@ -152,18 +191,39 @@ def run_scenario(scenario: Scenario, *, output_root: Path, record: bool = True,
     failures: list[str] = []
     try:
         for spec in specs:
-            nodes[spec.name] = _start(scenario, spec, run_dir, bag_path, env)
+            nodes[spec.name] = _start(
+                scenario,
+                spec,
+                run_dir=run_dir,
+                bag_path=bag_path,
+                env=env,
+                started={s.name for s in specs},
+            )
             if echo:
-                print(f'[runner] started {spec.name} ({spec.package}/{spec.executable}) '
-                      f'pid {nodes[spec.name].process.pid}', flush=True)
+                print(
+                    f'[runner] started {spec.name} ({spec.package}/{spec.executable}) '
+                    f'pid {nodes[spec.name].process.pid}',
+                    flush=True,
+                )
+        if on_started is not None:
+            on_started(nodes)
         plant = nodes['plant']
+        # Like launch's default, a node that dies is reported but does not end the run: the
+        # plant and the supervisor have their own rules for a lost controller.
+        exited: set[str] = set()
         while plant.process.poll() is None:
             for name, node in nodes.items():
-                if name != 'plant' and node.process.poll() is not None:
-                    failures.append(f'{name}: exited early with code '
-                                    f'{node.process.returncode}\n{node.tail()}')
-            if failures:
-                break
+                if name not in exited and name != 'plant' and node.process.poll() is not None:
+                    exited.add(name)
+                    failures.append(
+                        f'{name}: exited early with code {node.process.returncode}\n{node.tail()}'
+                    )
+                    if echo:
+                        print(
+                            f'[runner] {name} exited early ({node.process.returncode})',
+                            file=sys.stderr,
+                            flush=True,
+                        )
             if time.monotonic() - started > wall_timeout:
                 failures.append(f'plant: not finished after {wall_timeout:g} s of wall time')
                 break
@@ -177,16 +237,28 @@ def run_scenario(scenario: Scenario, *, output_root: Path, record: bool = True,
         order += [n for n in ('plant', 'recorder') if n in nodes]
         for name in order:
             exit_codes[name] = _stop(nodes[name], failures)
-    result = RunResult(run_dir=run_dir, bag_path=bag_path, exit_codes=exit_codes,
-                       failures=tuple(failures), wall_time=time.monotonic() - started)
+    result = RunResult(
+        run_dir=run_dir,
+        bag_path=bag_path,
+        exit_codes=exit_codes,
+        failures=tuple(failures),
+        wall_time=time.monotonic() - started,
+    )
     if echo:
         for name, code in exit_codes.items():
             print(f'[runner] {name}: exit code {code}', flush=True)
         for failure in result.failures:
             print(f'[runner] FAILED {failure}', file=sys.stderr, flush=True)
-        print(f'[runner] {scenario.name}: {scenario.duration:g} s simulated in '
-              f'{result.wall_time:.1f} s wall; run folder {run_dir}', flush=True)
+        print(
+            f'[runner] {scenario.name}: {scenario.duration:g} s simulated in '
+            f'{result.wall_time:.1f} s wall; run folder {run_dir}',
+            flush=True,
+        )
     return result
+
+
+def _raise_keyboard_interrupt(signum: int, frame: object) -> None:
+    raise KeyboardInterrupt
 
 
 def _parse_override(text: str) -> tuple[str, Any]:
@@ -199,17 +271,27 @@ def _parse_override(text: str) -> tuple[str, Any]:
 def main(argv: list[str] | None = None) -> int:
     """Entry point of ``ros2 run flutter_bringup run_scenario``."""
     parser = argparse.ArgumentParser(
-        prog='run_scenario', description='Run a flutter-str scenario as separate processes.')
+        prog='run_scenario', description='Run a flutter-str scenario as separate processes.'
+    )
     parser.add_argument('scenario', help='scenario name (installed) or path to a YAML file')
-    parser.add_argument('--output', type=Path, default=Path('bags'),
-                        help='folder for run folders (default: ./bags)')
+    parser.add_argument(
+        '--output', type=Path, default=Path('bags'), help='folder for run folders (default: ./bags)'
+    )
     parser.add_argument('--duration', type=float, help='override the simulated duration [s]')
     parser.add_argument('--seed', type=int, help='override the noise seed')
-    parser.add_argument('--set', dest='overrides', action='append', default=[],
-                        type=_parse_override, metavar='NODE.PARAM=VALUE',
-                        help='override a node parameter (repeatable)')
+    parser.add_argument(
+        '--set',
+        dest='overrides',
+        action='append',
+        default=[],
+        type=_parse_override,
+        metavar='NODE.PARAM=VALUE',
+        help='override a node parameter (repeatable)',
+    )
     parser.add_argument('--no-record', action='store_true', help='do not run the recorder')
     args = parser.parse_args(argv)
+    # SIGTERM (e.g. from a CI timeout) must stop the nodes too: the runner's finally does it.
+    signal.signal(signal.SIGTERM, _raise_keyboard_interrupt)
     overrides = dict(args.overrides)
     if args.duration is not None:
         overrides['duration'] = args.duration
@@ -221,6 +303,9 @@ def main(argv: list[str] | None = None) -> int:
     except ScenarioError as error:
         print(f'run_scenario: {error}', file=sys.stderr)
         return 2
+    except KeyboardInterrupt:
+        print('run_scenario: interrupted; nodes stopped', file=sys.stderr)
+        return 130
     return 0 if result.ok else 1
 
 

@@ -60,8 +60,9 @@ def find_scenario(name_or_path: str) -> Path:
         for candidate in (folder / name_or_path, folder / f'{name_or_path}.yaml'):
             if candidate.is_file():
                 return candidate
-    raise ScenarioError(f'no scenario file {name_or_path!r} (looked in '
-                        f'{", ".join(str(c) for c in candidates)})')
+    raise ScenarioError(
+        f'no scenario file {name_or_path!r} (looked in {", ".join(str(c) for c in candidates)})'
+    )
 
 
 def load_scenario(path: Path, *, overrides: dict[str, Any] | None = None) -> Scenario:
@@ -88,8 +89,14 @@ def load_scenario(path: Path, *, overrides: dict[str, Any] | None = None) -> Sce
         parameters = spec.get('parameters') or {}
         if not isinstance(parameters, dict):
             raise ScenarioError(f'{path}: parameters of {name!r} must be a mapping')
-        nodes.append(NodeSpec(name=name, package=spec['package'],
-                              executable=spec['executable'], parameters=dict(parameters)))
+        nodes.append(
+            NodeSpec(
+                name=name,
+                package=spec['package'],
+                executable=spec['executable'],
+                parameters=dict(parameters),
+            )
+        )
     try:
         duration = float(raw.get('duration', 30.0))
         seed = int(raw.get('seed', 0))
@@ -100,7 +107,12 @@ def load_scenario(path: Path, *, overrides: dict[str, Any] | None = None) -> Sce
     if not any(n.name == 'plant' for n in nodes):
         raise ScenarioError(f'{path}: the graph needs a node called "plant"')
     return Scenario(
-        name=str(raw.get('name', path.stem)), description=str(raw.get('description', '')),
-        duration=duration, lockstep=bool(raw.get('lockstep', True)), seed=seed,
-        namespace=str(raw.get('namespace', '/flutter')), nodes=tuple(nodes), text=text,
+        name=str(raw.get('name', path.stem)),
+        description=str(raw.get('description', '')),
+        duration=duration,
+        lockstep=bool(raw.get('lockstep', True)),
+        seed=seed,
+        namespace=str(raw.get('namespace', '/flutter')),
+        nodes=tuple(nodes),
+        text=text,
     )

@@ -149,7 +149,9 @@ class GmvDesign:
         if self.model.delay != 1:
             raise ConfigurationError("GmvDesign supports delay k = 1 only (as in the paper)")
         if not (math.isfinite(self.lambda_prime) and self.lambda_prime >= 0.0):
-            raise ConfigurationError(f"lambda_prime must be finite and >= 0, got {self.lambda_prime}")
+            raise ConfigurationError(
+                f"lambda_prime must be finite and >= 0, got {self.lambda_prime}"
+            )
         if not (math.isfinite(self.p0) and self.p0 > 0.0):
             raise ConfigurationError(f"p0 must be finite and > 0, got {self.p0}")
         if self.model.b0 == 0.0:

@@ -298,11 +298,12 @@ class NoiseIntensities:
             )
 
 
-#: Default disturbance level: ``V = W = 1e-7``, i.e. ``V~ = W~ = 1e-5`` at ``dt = 0.01`` s.
+#: Default disturbance level: ``V = W = 5e-8``, i.e. ``V~ = W~ = 5e-6`` at ``dt = 0.01`` s.
 #: ``W~ = V~`` is the boundary of the paper's validity condition ``W~ >~ V~`` for ``C ~= 1``.
 #: With the default ``lambda' = b0`` the exact closed-loop ``u_rms`` on the design model is
-#: about 0.032 rad, so the 0.1 rad actuator limit sits at about 3 sigma.
-DEFAULT_NOISE = NoiseIntensities(gust=1.0e-7, sensor=1.0e-7)
+#: about 0.022 rad, so the 0.1 rad actuator limit sits at about 4.5 sigma (3 sigma still at
+#: -30 % variation of all modal parameters, where u_rms grows to about 0.038 rad).
+DEFAULT_NOISE = NoiseIntensities(gust=5.0e-8, sensor=5.0e-8)
 
 
 def discrete_intensities(noise: NoiseIntensities, dt: float) -> tuple[float, float]:

@@ -141,11 +141,7 @@ class ReducedOrderPlant:
         m = self._model
         v, w = self._draw()
         y_next = (
-            -m.a1 * self._y
-            - m.a2 * self._y1
-            + m.b0 * (u + v)
-            + m.b1 * (self._u1 + self._v1)
-            + w
+            -m.a1 * self._y - m.a2 * self._y1 + m.b0 * (u + v) + m.b1 * (self._u1 + self._v1) + w
         )
         self._y1, self._y = self._y, y_next
         self._u1, self._v1 = u, v

@@ -69,7 +69,9 @@ class RecursiveLeastSquares:
         self._n = int(n)
         self._beta = _check_beta(forgetting_factor)
         if trace_limit is not None and not (math.isfinite(trace_limit) and trace_limit > 0.0):
-            raise ConfigurationError(f"trace_limit must be finite and > 0 or None, got {trace_limit}")
+            raise ConfigurationError(
+                f"trace_limit must be finite and > 0 or None, got {trace_limit}"
+            )
         self._trace_limit = None if trace_limit is None else float(trace_limit)
         self._theta = self._vector(theta0)
         self._p = self._matrix(p0)
@@ -111,6 +113,16 @@ class RecursiveLeastSquares:
     def covariance(self) -> NDArray[np.float64]:
         """Copy of the current ``P``."""
         return self._p.copy()
+
+    @property
+    def covariance_trace(self) -> float:
+        """``trace(P)`` (no copy)."""
+        return float(self._p.diagonal().sum())
+
+    @property
+    def covariance_diagonal(self) -> tuple[float, ...]:
+        """Diagonal of ``P`` (no matrix copy)."""
+        return tuple(self._p.diagonal().tolist())
 
     @property
     def forgetting_factor(self) -> float:
@@ -155,19 +167,23 @@ class RecursiveLeastSquares:
         if xv.shape != (self._n,):
             raise ConfigurationError(f"x must have {self._n} elements, got shape {xv.shape}")
         target = float(target)
-        if not (np.all(np.isfinite(xv)) and math.isfinite(target)):
+        # Python-level checks: ~10x cheaper than numpy reductions for n = 4.
+        if not (math.isfinite(target) and all(math.isfinite(v) for v in xv.tolist())):
             raise NonFiniteInputError("RLS update rejected a non-finite regressor or target")
         px = self._p @ xv
         denom = self._beta + float(xv @ px)
         error = target - float(xv @ self._theta)
         gain = px / denom
         theta = self._theta + gain * error
-        p = (self._p - np.outer(gain, px)) / self._beta
+        p = (self._p - gain[:, None] * px[None, :]) / self._beta
         p = 0.5 * (p + p.T)
-        trace = float(np.trace(p))
+        trace = float(p.diagonal().sum())
         if self._trace_limit is not None and trace > self._trace_limit:
             p *= self._trace_limit / trace
-        if not (np.all(np.isfinite(theta)) and np.all(np.isfinite(p)) and denom > 0.0):
+        # Any NaN/Inf in theta or P propagates into these sums.
+        if not (
+            denom > 0.0 and math.isfinite(float(theta.sum())) and math.isfinite(float(p.sum()))
+        ):
             raise FlutterCoreError("RLS update overflowed; state left unchanged")
         self._theta, self._p = theta, p
         self._samples += 1

@@ -24,7 +24,13 @@ from numpy.typing import NDArray
 
 from .errors import ConfigurationError, NonFiniteInputError
 from .gmv import GmvDesign, closed_loop_statistics
-from .models import DEFAULT_NOISE, NOMINAL_DESIGN_MODEL, ArmaxModel, NoiseIntensities, innovation_model
+from .models import (
+    DEFAULT_NOISE,
+    NOMINAL_DESIGN_MODEL,
+    ArmaxModel,
+    NoiseIntensities,
+    innovation_model,
+)
 from .rls import RecursiveLeastSquares
 
 __all__ = [
@@ -37,13 +43,16 @@ __all__ = [
     "StrState",
     "StrStep",
     "initial_covariance",
+    "self_tuned_theta",
 ]
 
 #: ``lambda' = |b0|`` of the design model, i.e. the paper's ``lambda = 1`` (2.13), (2.20).
 DEFAULT_LAMBDA_PRIME = abs(NOMINAL_DESIGN_MODEL.b0)
-#: Wind-up safeguard: about 50 times ``trace(P0)`` of the steady-state choice with the default
-#: noise, ``beta = 0.985`` (``trace(P0) ~= 1.0e3``); see ``docs/core-results.md``.
-DEFAULT_TRACE_LIMIT = 5.0e4
+#: Wind-up safeguard: about 3 times ``trace(P0)`` of the steady-state choice with the default
+#: noise and ``beta = 0.985`` (``trace(P0) ~= 3.4e6``) and about 20 times the median trace seen
+#: in the paper cases, so it never acts there; it scales with ``1/Xi`` if the noise changes.
+#: See ``docs/core-results.md``.
+DEFAULT_TRACE_LIMIT = 1.0e7
 
 
 class ControllerMode(Enum):
@@ -115,7 +124,9 @@ class StrConfig:
         for name in ("lambda_prime", "beta", "actuator_limit", "release_beta_min"):
             _finite(name, float(getattr(self, name)))
         if self.lambda_prime < 0.0:
-            raise ConfigurationError(f"StrConfig.lambda_prime must be >= 0, got {self.lambda_prime}")
+            raise ConfigurationError(
+                f"StrConfig.lambda_prime must be >= 0, got {self.lambda_prime}"
+            )
         if not 0.0 < self.beta <= 1.0:
             raise ConfigurationError(f"StrConfig.beta must be in (0, 1], got {self.beta}")
         if self.b0_bar is not None:
@@ -130,13 +141,17 @@ class StrConfig:
             for value in self.theta0:
                 _finite("theta0", float(value))
         if not isinstance(self.p0_choice, P0Choice):
-            raise ConfigurationError(f"StrConfig.p0_choice must be a P0Choice, got {self.p0_choice!r}")
+            raise ConfigurationError(
+                f"StrConfig.p0_choice must be a P0Choice, got {self.p0_choice!r}"
+            )
         if self.trace_limit is not None:
             _finite("trace_limit", self.trace_limit)
             if self.trace_limit <= 0.0:
                 raise ConfigurationError("StrConfig.trace_limit must be > 0 or None")
         if self.actuator_limit <= 0.0:
-            raise ConfigurationError(f"StrConfig.actuator_limit must be > 0, got {self.actuator_limit}")
+            raise ConfigurationError(
+                f"StrConfig.actuator_limit must be > 0, got {self.actuator_limit}"
+            )
         if not 0.0 < self.release_beta_min <= self.beta:
             raise ConfigurationError(
                 f"StrConfig.release_beta_min must be in (0, beta={self.beta}], "
@@ -200,6 +215,36 @@ def initial_covariance(config: StrConfig, choice: P0Choice | None = None) -> NDA
     return (1.0 - config.beta) * 0.5 * (inv + inv.T)
 
 
+def self_tuned_theta(plant: ArmaxModel, config: StrConfig) -> tuple[float, float, float, float]:
+    """The ``theta~`` at which the STR realises the GMV law of the *true* ``plant``.
+
+    With ``b0`` fixed at ``b0_bar`` the estimator cannot reach ``[f0, f1, g1/g0, g2/g0]`` of the
+    true plant; the closed-loop fixed point is the true GMV law (for the weight
+    ``q0_bar = lambda'^2/b0_bar`` used in ``phi``) rescaled to the fixed ``g0_bar``:
+    ``theta* = [s (c1 - a1), s (c2 - a2), g1*/g0*, g2*/g0*]`` with ``g0* = b0 + q0_bar``,
+    ``g1* = b1 + c1 q0_bar``, ``g2* = c2 q0_bar`` and ``s = g0_bar / g0*``.
+
+    Parameters
+    ----------
+    plant : ArmaxModel
+        True plant in innovation form (``c1, c2`` from
+        :func:`~flutter_core.models.innovation_model`).
+    config : StrConfig
+        Regulator configuration (``lambda'``, ``b0_bar``).
+    """
+    q0 = config.q0_bar
+    g0 = plant.b0 + q0
+    if g0 == 0.0:
+        raise ConfigurationError("self_tuned_theta: b0 + q0_bar is zero")
+    s = config.g0_bar / g0
+    return (
+        s * (plant.c1 - plant.a1),
+        s * (plant.c2 - plant.a2),
+        (plant.b1 + plant.c1 * q0) / g0,
+        plant.c2 * q0 / g0,
+    )
+
+
 class StrStep(NamedTuple):
     """Result of one :meth:`SelfTuningRegulator.step`."""
 
@@ -247,7 +292,9 @@ class SelfTuningRegulator:
     #: Updates need ``x~_{t-1}`` built from three past samples.
     _WARMUP = 3
 
-    def __init__(self, config: StrConfig, *, mode: ControllerMode = ControllerMode.FIXED_GAIN) -> None:
+    def __init__(
+        self, config: StrConfig, *, mode: ControllerMode = ControllerMode.FIXED_GAIN
+    ) -> None:
         if not isinstance(config, StrConfig):
             raise ConfigurationError("config must be a StrConfig")
         self._config = config
@@ -387,11 +434,11 @@ class SelfTuningRegulator:
             error = self._rls.update(x_prev, phi)
         else:
             error = phi - self._rls.predict(x_prev)
-        theta = self._rls.theta
+        th0, th1, th2, th3 = self._rls.theta.tolist()
         if self._mode is ControllerMode.OPEN_LOOP:
             u_cmd = 0.0
         else:
-            u_cmd = -(theta[0] * y + theta[1] * y1 + g0 * (theta[2] * u1 + theta[3] * u2)) / g0
+            u_cmd = -(th0 * y + th1 * y1 + g0 * (th2 * u1 + th3 * u2)) / g0
         lim = cfg.actuator_limit
         u_app = min(max(u_cmd, -lim), lim)
         self._y = [y, y1]
@@ -402,17 +449,17 @@ class SelfTuningRegulator:
             self._release_step += 1
             if self.beta >= cfg.beta:
                 self._release_step = None
-        p = self._rls.covariance
+        diag = self._rls.covariance_diagonal
         return StrStep(
             index=index,
             u_commanded=u_cmd,
             u_applied=u_app,
             saturated=u_app != u_cmd,
-            theta=_tuple4(theta),
+            theta=(th0, th1, th2, th3),
             beta=beta,
             prediction_error=error,
-            p_trace=float(np.trace(p)),
-            p_diagonal=_tuple4(np.diag(p)),
+            p_trace=diag[0] + diag[1] + diag[2] + diag[3],
+            p_diagonal=(diag[0], diag[1], diag[2], diag[3]),
             mode=self._mode,
             adapting=adapting,
         )

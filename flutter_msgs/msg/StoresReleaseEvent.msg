@@ -6,7 +6,9 @@ uint8 SOURCE_REQUEST = 1   # requested through the release_stores service
 
 std_msgs/Header header
 
-# Sensor sample index at which the release takes effect (last sample seen by the supervisor).
+# Sensor sample index from which the stores are gone: y_t for t >= sample_index comes from the
+# released plant, and the STR starts its beta schedule at this sample. The supervisor sends the
+# event ahead of this sample (its event_lead_samples), so lockstep runs stay deterministic.
 uint64 sample_index
 
 # What triggered it (SOURCE_* above).

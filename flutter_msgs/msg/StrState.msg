@@ -30,3 +30,7 @@ uint8 mode
 
 # Sensor samples dropped so far because they were non-finite or out of order.
 uint64 rejected_samples
+
+# Mode requests and stores-release events that arrived after their effective sample and were
+# applied late (a lockstep run with late events is not reproducible) [count].
+uint64 late_events

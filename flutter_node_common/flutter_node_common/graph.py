@@ -6,7 +6,8 @@ convention.
 
 QoS rationale:
 
-* control loop (sensor, command): RELIABLE, VOLATILE, KEEP_LAST 10. Every sample matters to
+* control loop (sensor, command, supervisor status):
+  RELIABLE, VOLATILE, KEEP_LAST 10. Every sample matters to
   the lockstep plant and the recorder; on loopback reliable costs no latency (measured), and
   depth 10 (0.1 s at 100 Hz) bounds queuing so a stalled reader sees fresh data, not a backlog.
 * telemetry (STR state, plant status): RELIABLE, VOLATILE, KEEP_LAST 100, so the recorder keeps
@@ -39,6 +40,7 @@ __all__ = [
     'STORES_RELEASE',
     'STR_STATE',
     'SUPERVISOR_EVENTS',
+    'SUPERVISOR_STATUS',
     'TOPICS',
     'QosClass',
     'TopicSpec',
@@ -112,6 +114,12 @@ STORES_RELEASE = TopicSpec(
 SUPERVISOR_EVENTS = TopicSpec(
     'supervisor_events', 'flutter_msgs/msg/SupervisorEvent', QosClass.STATE, 'event'
 )
+SUPERVISOR_STATUS = TopicSpec(
+    'supervisor_status',
+    'flutter_msgs/msg/SupervisorStatus',
+    QosClass.CONTROL,
+    'one per sensor sample (a lockstep gate)',
+)
 DIAGNOSTICS_TOPIC = TopicSpec(
     '/diagnostics', 'diagnostic_msgs/msg/DiagnosticArray', QosClass.TELEMETRY, '1 Hz'
 )
@@ -127,6 +135,7 @@ TOPICS: tuple[TopicSpec, ...] = (
     PLANT_STATUS,
     STORES_RELEASE,
     SUPERVISOR_EVENTS,
+    SUPERVISOR_STATUS,
     DIAGNOSTICS_TOPIC,
     CLOCK_TOPIC,
 )

@@ -2,17 +2,33 @@
 
 from __future__ import annotations
 
+import os
 from typing import TYPE_CHECKING
 
 import rclpy
-from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.executors import Executor, ExternalShutdownException, SingleThreadedExecutor
 
 if TYPE_CHECKING:
     from collections.abc import Callable, Sequence
 
     from rclpy.node import Node
 
-__all__ = ['run_node']
+__all__ = ['EXECUTORS', 'run_node']
+
+#: Executors a node can spin with, chosen by the FLUTTER_EXECUTOR environment variable.
+EXECUTORS = ('single_threaded', 'events')
+
+
+def _make_executor() -> Executor:
+    """The executor named by ``FLUTTER_EXECUTOR`` (default: single_threaded)."""
+    name = os.environ.get('FLUTTER_EXECUTOR', 'single_threaded')
+    if name == 'events':
+        from rclpy.experimental import EventsExecutor  # noqa: PLC0415
+
+        return EventsExecutor()
+    if name != 'single_threaded':
+        raise ValueError(f'FLUTTER_EXECUTOR must be one of {", ".join(EXECUTORS)}, not {name!r}')
+    return SingleThreadedExecutor()
 
 
 def run_node(factory: Callable[[], Node], args: Sequence[str] | None = None) -> int:
@@ -26,7 +42,7 @@ def run_node(factory: Callable[[], Node], args: Sequence[str] | None = None) -> 
     node = None
     try:
         node = factory()
-        executor = SingleThreadedExecutor()
+        executor = _make_executor()
         executor.add_node(node)
         executor.spin()
     except (KeyboardInterrupt, ExternalShutdownException):

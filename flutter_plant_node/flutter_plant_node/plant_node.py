@@ -34,6 +34,7 @@ from flutter_msgs.msg import (
     ModalSensorSample,
     PlantStatus,
     StoresReleaseEvent,
+    SupervisorStatus,
 )
 from flutter_msgs.msg import FlightCondition as FlightConditionMsg
 from flutter_node_common.conversions import seconds_to_time
@@ -44,6 +45,7 @@ from flutter_node_common.graph import (
     MODAL_SENSOR,
     PLANT_STATUS,
     STORES_RELEASE,
+    SUPERVISOR_STATUS,
     qos_for,
 )
 from flutter_node_common.parameters import declare, float_range, int_range
@@ -51,6 +53,8 @@ from flutter_node_common.runtime import run_node
 from flutter_plant_node.loop_timing import CommandLatch, LossAction
 
 __all__ = ['PlantNode', 'main']
+
+STARTUP_SETTLE_S = 0.3  # wall time between seeing all subscribers and sending sample 0
 
 _STORES_TO_MSG = {
     StoresConfiguration.CARRIED: FlightConditionMsg.STORES_CARRIED,
@@ -67,132 +71,280 @@ class PlantNode(Node):
         self._declare_parameters()
         p = self._params
         self._dt = 1.0 / p['sample_rate']
-        self._condition = FlightCondition(speed_ratio=self._speed_at(0.0),
-                                          stores=StoresConfiguration.CARRIED)
+        self._condition = FlightCondition(
+            speed_ratio=self._speed_at(0.0), stores=StoresConfiguration.CARRIED
+        )
         self._plant = ReducedOrderPlant(
             condition=self._condition,
             noise=NoiseIntensities(gust=p['gust_intensity'], sensor=p['sensor_noise_intensity']),
             seed=p['seed'],
             variation=p['variation'],
         )
-        self._latch = CommandLatch(loss_action=LossAction(p['loss_action']),
-                                   loss_after=p['loss_after_samples'])
+        self._latch = CommandLatch(
+            loss_action=LossAction(p['loss_action']), loss_after=p['loss_after_samples']
+        )
         self._index = -1  # sequence of the last published sample
+        self._release_sample: int | None = None  # first sample of the released plant
+        # Lockstep's second gate: the supervisor has handled the last sample.
+        self._gate_on_supervisor = bool(self._params['lockstep_supervisor_gate'])
+        self._supervisor_done = -1
+        self._supervisor_misses = 0
+        self._late_events = 0
         self._started = False
         self._finished = False
         self._waiting_since = 0.0
         self._published_condition_speed = float('nan')
+        self._condition_changed = True
         self._latency: list[tuple[int, int, int]] = []
         self._publish_ns: dict[int, int] = {}
         self._tick_ns: list[int] = []
 
-        self._sensor_pub = self.create_publisher(ModalSensorSample, MODAL_SENSOR.name,
-                                                 qos_for(MODAL_SENSOR))
-        self._condition_pub = self.create_publisher(FlightConditionMsg, FLIGHT_CONDITION.name,
-                                                    qos_for(FLIGHT_CONDITION))
-        self._status_pub = self.create_publisher(PlantStatus, PLANT_STATUS.name,
-                                                 qos_for(PLANT_STATUS))
-        self._clock_pub = (self.create_publisher(ClockMsg, CLOCK_TOPIC.name, qos_for(CLOCK_TOPIC))
-                           if p['lockstep'] else None)
-        self.create_subscription(AileronCommand, AILERON_COMMAND.name, self._on_command,
-                                 qos_for(AILERON_COMMAND))
-        self.create_subscription(StoresReleaseEvent, STORES_RELEASE.name,
-                                 self._on_stores_release, qos_for(STORES_RELEASE))
+        self._sensor_pub = self.create_publisher(
+            ModalSensorSample, MODAL_SENSOR.name, qos_for(MODAL_SENSOR)
+        )
+        self._condition_pub = self.create_publisher(
+            FlightConditionMsg, FLIGHT_CONDITION.name, qos_for(FLIGHT_CONDITION)
+        )
+        self._status_pub = self.create_publisher(
+            PlantStatus, PLANT_STATUS.name, qos_for(PLANT_STATUS)
+        )
+        self._clock_pub = (
+            self.create_publisher(ClockMsg, CLOCK_TOPIC.name, qos_for(CLOCK_TOPIC))
+            if p['lockstep']
+            else None
+        )
+        self.create_subscription(
+            AileronCommand, AILERON_COMMAND.name, self._on_command, qos_for(AILERON_COMMAND)
+        )
+        self.create_subscription(
+            SupervisorStatus,
+            SUPERVISOR_STATUS.name,
+            self._on_supervisor_status,
+            qos_for(SUPERVISOR_STATUS),
+        )
+        self.create_subscription(
+            StoresReleaseEvent,
+            STORES_RELEASE.name,
+            self._on_stores_release,
+            qos_for(STORES_RELEASE),
+        )
 
         steady = Clock(clock_type=ClockType.STEADY_TIME)
         self._startup_deadline = time.monotonic() + p['startup_timeout']
+        self._ready_since: float | None = None
         self._startup_timer = self.create_timer(0.02, self._try_start, clock=steady)
         if p['lockstep']:
-            self._loop_timer = self.create_timer(min(0.05, p['lockstep_timeout'] / 4),
-                                                 self._lockstep_watchdog, clock=steady)
+            self._loop_timer = self.create_timer(
+                min(0.05, p['lockstep_timeout'] / 4), self._lockstep_watchdog, clock=steady
+            )
         else:
             self._loop_timer = self.create_timer(self._dt, self._on_tick, clock=steady)
             self._loop_timer.cancel()
         mode = 'lockstep' if p['lockstep'] else 'real time'
         self.get_logger().info(
             f'plant: {p["sample_rate"]:g} Hz, {mode}, seed {p["seed"]}, '
-            f'speed profile {p["speed_profile"]}, duration {p["duration"]:g} s')
+            f'speed profile {p["speed_profile"]}, duration {p["duration"]:g} s'
+        )
 
     # -- parameters -------------------------------------------------------------------------
     def _declare_parameters(self) -> None:
         ro = {'read_only': True}
         self._params = {
-            'sample_rate': declare(self, 'sample_rate', 100.0, 'Sample rate [Hz]',
-                                   value_range=float_range(1.0, 5000.0), **ro),
-            'lockstep': declare(self, 'lockstep', False,
-                                'Advance only when the answering command arrives; publish /clock',
-                                **ro),
-            'lockstep_timeout': declare(self, 'lockstep_timeout', 0.5,
-                                        'Lockstep: wall time to wait for a command [s]',
-                                        value_range=float_range(0.001, 60.0), **ro),
-            'duration': declare(self, 'duration', 0.0,
-                                'Simulated time to run, then exit; 0 runs until shut down [s]',
-                                value_range=float_range(0.0, 1e6), **ro),
-            'seed': declare(self, 'seed', 0, 'Noise seed', value_range=int_range(0, 2**31 - 1),
-                            **ro),
-            'gust_intensity': declare(self, 'gust_intensity', _default_noise().gust,
-                                      'Continuous gust intensity V (1 = 6 ft/s rms gust)',
-                                      value_range=float_range(0.0, 1e3), **ro),
-            'sensor_noise_intensity': declare(self, 'sensor_noise_intensity',
-                                              _default_noise().sensor,
-                                              'Continuous sensor-noise intensity W [g^2 s]',
-                                              value_range=float_range(0.0, 1e3), **ro),
-            'variation': declare(self, 'variation', 0.0,
-                                 'Fractional plant-parameter variation (see flutter_core.flight)',
-                                 value_range=float_range(-0.5, 0.5), **ro),
-            'speed_profile': declare(self, 'speed_profile', 'constant',
-                                     'Speed schedule: constant or ramp', **ro,
-                                     constraints='one of: constant, ramp'),
-            'speed_ratio': declare(self, 'speed_ratio', 1.3, 'Constant V/Vf [-]',
-                                   value_range=float_range(0.0, 3.0), **ro),
-            'ramp_start_ratio': declare(self, 'ramp_start_ratio', 0.9, 'Ramp: initial V/Vf',
-                                        value_range=float_range(0.0, 3.0), **ro),
-            'ramp_end_ratio': declare(self, 'ramp_end_ratio', 1.3, 'Ramp: final V/Vf',
-                                      value_range=float_range(0.0, 3.0), **ro),
-            'ramp_duration': declare(self, 'ramp_duration', 20.0, 'Ramp: duration [s]',
-                                     value_range=float_range(0.0, 1e4), **ro),
-            'ramp_start_time': declare(self, 'ramp_start_time', 0.0, 'Ramp: start time [s]',
-                                       value_range=float_range(0.0, 1e4), **ro),
-            'loss_action': declare(self, 'loss_action', 'hold',
-                                   'On deadline misses: hold the last command, or zero it once '
-                                   'the controller is lost', **ro, constraints='hold or zero'),
-            'loss_after_samples': declare(self, 'loss_after_samples', 10,
-                                          'Consecutive misses that declare the controller lost',
-                                          value_range=int_range(1, 100000), **ro),
-            'wait_for_subscribers': declare(self, 'wait_for_subscribers', 1,
-                                            'Sensor subscribers to wait for before sample 0',
-                                            value_range=int_range(0, 100), **ro),
-            'startup_timeout': declare(self, 'startup_timeout', 30.0,
-                                       'Give up waiting for subscribers after this [s]',
-                                       value_range=float_range(0.0, 600.0), **ro),
-            'latency_log': declare(self, 'latency_log', '',
-                                   'If set: write per-sample timing to this .npz at exit', **ro),
+            'sample_rate': declare(
+                self,
+                'sample_rate',
+                100.0,
+                'Sample rate [Hz]',
+                value_range=float_range(1.0, 5000.0),
+                **ro,
+            ),
+            'lockstep': declare(
+                self,
+                'lockstep',
+                False,
+                'Advance only when the answering command arrives; publish /clock',
+                **ro,
+            ),
+            'lockstep_timeout': declare(
+                self,
+                'lockstep_timeout',
+                1.0,
+                'Lockstep: wall time to wait for a command [s]',
+                value_range=float_range(0.001, 60.0),
+                **ro,
+            ),
+            'duration': declare(
+                self,
+                'duration',
+                0.0,
+                'Simulated time to run, then exit; 0 runs until shut down [s]',
+                value_range=float_range(0.0, 1e6),
+                **ro,
+            ),
+            'seed': declare(
+                self, 'seed', 0, 'Noise seed', value_range=int_range(0, 2**31 - 1), **ro
+            ),
+            'gust_intensity': declare(
+                self,
+                'gust_intensity',
+                _default_noise().gust,
+                'Continuous gust intensity V (1 = 6 ft/s rms gust)',
+                value_range=float_range(0.0, 1e3),
+                **ro,
+            ),
+            'sensor_noise_intensity': declare(
+                self,
+                'sensor_noise_intensity',
+                _default_noise().sensor,
+                'Continuous sensor-noise intensity W [g^2 s]',
+                value_range=float_range(0.0, 1e3),
+                **ro,
+            ),
+            'variation': declare(
+                self,
+                'variation',
+                0.0,
+                'Fractional plant-parameter variation (see flutter_core.flight)',
+                value_range=float_range(-0.5, 0.5),
+                **ro,
+            ),
+            'speed_profile': declare(
+                self,
+                'speed_profile',
+                'constant',
+                'Speed schedule: constant or ramp',
+                **ro,
+                constraints='one of: constant, ramp',
+            ),
+            'speed_ratio': declare(
+                self,
+                'speed_ratio',
+                1.3,
+                'Constant V/Vf [-]',
+                value_range=float_range(0.0, 3.0),
+                **ro,
+            ),
+            'ramp_start_ratio': declare(
+                self,
+                'ramp_start_ratio',
+                0.9,
+                'Ramp: initial V/Vf',
+                value_range=float_range(0.0, 3.0),
+                **ro,
+            ),
+            'ramp_end_ratio': declare(
+                self,
+                'ramp_end_ratio',
+                1.3,
+                'Ramp: final V/Vf',
+                value_range=float_range(0.0, 3.0),
+                **ro,
+            ),
+            'ramp_duration': declare(
+                self,
+                'ramp_duration',
+                20.0,
+                'Ramp: duration [s]',
+                value_range=float_range(0.0, 1e4),
+                **ro,
+            ),
+            'ramp_start_time': declare(
+                self,
+                'ramp_start_time',
+                0.0,
+                'Ramp: start time [s]',
+                value_range=float_range(0.0, 1e4),
+                **ro,
+            ),
+            'lockstep_supervisor_gate': declare(
+                self,
+                'lockstep_supervisor_gate',
+                False,
+                'Lockstep: also wait for the supervisor status answering each sample',
+                **ro,
+            ),
+            'loss_action': declare(
+                self,
+                'loss_action',
+                'hold',
+                'On deadline misses: hold the last command, or zero it once the controller is lost',
+                **ro,
+                constraints='hold or zero',
+            ),
+            'loss_after_samples': declare(
+                self,
+                'loss_after_samples',
+                10,
+                'Consecutive misses that declare the controller lost',
+                value_range=int_range(1, 100000),
+                **ro,
+            ),
+            'wait_for_subscribers': declare(
+                self,
+                'wait_for_subscribers',
+                1,
+                'Sensor subscribers to wait for before sample 0',
+                value_range=int_range(0, 100),
+                **ro,
+            ),
+            'startup_timeout': declare(
+                self,
+                'startup_timeout',
+                30.0,
+                'Give up waiting for subscribers after this [s]',
+                value_range=float_range(0.0, 600.0),
+                **ro,
+            ),
+            'latency_log': declare(
+                self,
+                'latency_log',
+                '',
+                'If set: write per-sample timing to this .npz at exit',
+                **ro,
+            ),
         }
         if self._params['speed_profile'] not in ('constant', 'ramp'):
-            raise ValueError(f"speed_profile must be 'constant' or 'ramp', "
-                             f"not {self._params['speed_profile']!r}")
+            raise ValueError(
+                f"speed_profile must be 'constant' or 'ramp', not {self._params['speed_profile']!r}"
+            )
         if self._params['loss_action'] not in ('hold', 'zero'):
-            raise ValueError(f"loss_action must be 'hold' or 'zero', "
-                             f"not {self._params['loss_action']!r}")
+            raise ValueError(
+                f"loss_action must be 'hold' or 'zero', not {self._params['loss_action']!r}"
+            )
 
     def _speed_at(self, t: float) -> float:
         p = self._params
         if p['speed_profile'] == 'constant':
             return p['speed_ratio']
-        return ramp_speed_ratio(t, start=p['ramp_start_ratio'], end=p['ramp_end_ratio'],
-                                duration=p['ramp_duration'], t0=p['ramp_start_time'])
+        return ramp_speed_ratio(
+            t,
+            start=p['ramp_start_ratio'],
+            end=p['ramp_end_ratio'],
+            duration=p['ramp_duration'],
+            t0=p['ramp_start_time'],
+        )
 
     # -- start-up ---------------------------------------------------------------------------
     def _try_start(self) -> None:
         wanted = self._params['wait_for_subscribers']
-        ready = (self._sensor_pub.get_subscription_count() >= wanted
-                 and (wanted == 0 or self.count_publishers(AILERON_COMMAND.name) > 0))
-        if not ready and time.monotonic() < self._startup_deadline:
+        ready = self._sensor_pub.get_subscription_count() >= wanted and (
+            wanted == 0 or self.count_publishers(AILERON_COMMAND.name) > 0
+        )
+        now = time.monotonic()
+        if not ready and now < self._startup_deadline:
+            self._ready_since = None
             return
+        if ready:
+            # Matching is seen here before the far side has matched too: let discovery settle,
+            # or sample 0 may reach a reader that does not know this writer yet.
+            self._ready_since = self._ready_since or now
+            if now - self._ready_since < STARTUP_SETTLE_S:
+                return
         if not ready:
             self.get_logger().warning(
                 f'starting without all subscribers: {self._sensor_pub.get_subscription_count()}'
-                f' of {wanted} after {self._params["startup_timeout"]:g} s')
+                f' of {wanted} after {self._params["startup_timeout"]:g} s'
+            )
         self._startup_timer.cancel()
         self._started = True
         self._publish_condition(force=True)
@@ -206,15 +358,25 @@ class PlantNode(Node):
             return
         now = time.monotonic_ns()
         if msg.sample_sequence in self._publish_ns:
-            self._latency.append((msg.sample_sequence, self._publish_ns.pop(msg.sample_sequence),
-                                  now))
+            self._latency.append(
+                (msg.sample_sequence, self._publish_ns.pop(msg.sample_sequence), now)
+            )
         applied = float(msg.applied)
         if not np.isfinite(applied):
-            self.get_logger().error(f'non-finite command for sample {msg.sample_sequence} '
-                                    'ignored')
+            self.get_logger().error(f'non-finite command for sample {msg.sample_sequence} ignored')
             return
         self._latch.offer(msg.sample_sequence, applied, newest_published=self._index)
-        if self._params['lockstep'] and self._latch.has_answer(self._index):
+        self._advance_if_answered()
+
+    def _on_supervisor_status(self, msg: SupervisorStatus) -> None:
+        self._supervisor_done = max(self._supervisor_done, int(msg.sample_index))
+        self._advance_if_answered()
+
+    def _advance_if_answered(self) -> None:
+        if not self._params['lockstep'] or not self._started or self._finished:
+            return
+        supervisor_ready = not self._gate_on_supervisor or self._supervisor_done >= self._index
+        if supervisor_ready and self._latch.has_answer(self._index):
             self._advance()
 
     def _on_tick(self) -> None:
@@ -224,27 +386,39 @@ class PlantNode(Node):
     def _lockstep_watchdog(self) -> None:
         # Once the controller is declared lost, stop waiting the full timeout per sample.
         timeout = 0.0 if self._latch.controller_lost else self._params['lockstep_timeout']
-        if (self._started and not self._finished
-                and time.monotonic() - self._waiting_since > timeout):
+        if (
+            self._started
+            and not self._finished
+            and time.monotonic() - self._waiting_since > timeout
+        ):
             self._advance()
 
     def _advance(self) -> None:
         """Apply the command answering the last sample, step the plant, publish the next y."""
         if self._finished:
             return
+        if self._gate_on_supervisor and self._supervisor_done < self._index:
+            self._supervisor_misses += 1
+            if self._supervisor_misses >= self._latch.loss_after:
+                self._gate_on_supervisor = False  # the supervisor is gone: stop waiting for it
+                self.get_logger().error('no supervisor status: lockstep no longer waits for it')
+        elif self._gate_on_supervisor:
+            self._supervisor_misses = 0
         misses_before = self._latch.deadline_misses
         u = self._latch.take(self._index)
         missed = self._latch.deadline_misses > misses_before
         if missed and self._latch.deadline_misses <= 5:
-            self.get_logger().warning(f'no command for sample {self._index}: '
-                                      f'{"zeroing" if u == 0.0 else "holding"} u = {u:+.4f}')
-        y = self._plant.advance(u)
+            self.get_logger().warning(
+                f'no command for sample {self._index}: '
+                f'{"zeroing" if self._latch.controller_lost and self._latch.loss_action is LossAction.ZERO else "holding"} u = {u:+.4f}'
+            )
         t = (self._index + 1) * self._dt
         if self._params['duration'] > 0.0 and t > self._params['duration'] + 1e-9:
             self._finish()
             return
-        condition = FlightCondition(speed_ratio=self._speed_at(t),
-                                    stores=self._condition.stores)
+        self._release_if_due(self._index + 1)
+        y = self._plant.advance(u)
+        condition = FlightCondition(speed_ratio=self._speed_at(t), stores=self._condition.stores)
         if condition != self._condition:
             self._condition = condition
             self._plant.set_condition(condition)
@@ -257,8 +431,6 @@ class PlantNode(Node):
     def _publish_sample(self, y: float) -> None:
         self._index += 1
         stamp = self._stamp()
-        if self._clock_pub is not None:
-            self._clock_pub.publish(ClockMsg(clock=stamp))
         msg = ModalSensorSample(sequence=self._index, y=float(y))
         msg.header.stamp = stamp
         msg.header.frame_id = 'flutter_mode'
@@ -267,6 +439,8 @@ class PlantNode(Node):
             self._publish_ns.pop(next(iter(self._publish_ns)))
         self._waiting_since = time.monotonic()
         self._sensor_pub.publish(msg)
+        if self._clock_pub is not None:  # after the sample: the STR must not wait for it
+            self._clock_pub.publish(ClockMsg(clock=stamp))
 
     def _stamp(self):
         if self._params['lockstep']:
@@ -275,7 +449,10 @@ class PlantNode(Node):
 
     def _publish_condition(self, *, force: bool = False) -> None:
         rate = max(1, round(self._params['sample_rate']))
-        changed = abs(self._condition.speed_ratio - self._published_condition_speed) >= 0.01
+        # 0.001 of V/Vf: a ramp is seen in fine steps, so the supervisor can time its switch.
+        changed = self._condition_changed or (
+            abs(self._condition.speed_ratio - self._published_condition_speed) >= 1e-3
+        )
         if not (force or changed or self._index % rate == 0):
             return
         model = self._plant.model
@@ -285,13 +462,17 @@ class PlantNode(Node):
             speed_ratio=float(self._condition.speed_ratio),
             stores=_STORES_TO_MSG[self._condition.stores],
             plant_model='reduced',
-            a=[model.a1, model.a2], b=[model.b0, model.b1], c=[model.c1, model.c2],
-            dt=self._dt, gust_intensity=float(noise.gust),
+            a=[model.a1, model.a2],
+            b=[model.b0, model.b1],
+            c=[model.c1, model.c2],
+            dt=self._dt,
+            gust_intensity=float(noise.gust),
             sensor_noise_intensity=float(noise.sensor),
         )
         msg.header.stamp = self._stamp()
         self._condition_pub.publish(msg)
         self._published_condition_speed = self._condition.speed_ratio
+        self._condition_changed = False
 
     def _publish_status(self) -> None:
         msg = PlantStatus(
@@ -306,13 +487,30 @@ class PlantNode(Node):
         self._status_pub.publish(msg)
 
     def _on_stores_release(self, msg: StoresReleaseEvent) -> None:
-        if self._condition.stores is StoresConfiguration.RELEASED:
+        if self._release_sample is not None:
             return  # a repeated (latched) event
-        self.get_logger().info(f'stores released at sample {self._index} ({msg.reason})')
-        self._condition = FlightCondition(speed_ratio=self._condition.speed_ratio,
-                                          stores=StoresConfiguration.RELEASED)
+        self._release_sample = int(msg.sample_index)
+        if self._release_sample <= self._index:
+            self._late_events += 1
+            self.get_logger().warning(
+                f'stores release for sample {self._release_sample} arrived at sample '
+                f'{self._index}: applied late'
+            )
+        self.get_logger().info(f'stores release from sample {self._release_sample} ({msg.reason})')
+
+    def _release_if_due(self, next_index: int) -> None:
+        """Switch to the released plant before producing the sample the event names."""
+        if (
+            self._release_sample is None
+            or next_index < self._release_sample
+            or self._condition.stores is StoresConfiguration.RELEASED
+        ):
+            return
+        self._condition = FlightCondition(
+            speed_ratio=self._condition.speed_ratio, stores=StoresConfiguration.RELEASED
+        )
         self._plant.set_condition(self._condition)
-        self._publish_condition(force=True)
+        self._condition_changed = True  # publish it with the sample
 
     # -- shutdown ---------------------------------------------------------------------------
     def _finish(self) -> None:
@@ -320,7 +518,8 @@ class PlantNode(Node):
         self._publish_status()
         self.get_logger().info(
             f'finished {self._index + 1} samples; deadline misses {self._latch.deadline_misses}, '
-            f'late commands {self._latch.late_commands}')
+            f'late commands {self._latch.late_commands}'
+        )
         rclpy.try_shutdown()
 
     def close(self) -> None:
@@ -328,9 +527,15 @@ class PlantNode(Node):
         path = self._params['latency_log']
         if path:
             latency = np.array(self._latency, dtype=np.int64).reshape(-1, 3)
-            np.savez(Path(path), sequence=latency[:, 0], publish_ns=latency[:, 1],
-                     receive_ns=latency[:, 2], tick_ns=np.array(self._tick_ns, dtype=np.int64),
-                     deadline_misses=self._latch.deadline_misses, samples=self._index + 1)
+            np.savez(
+                Path(path),
+                sequence=latency[:, 0],
+                publish_ns=latency[:, 1],
+                receive_ns=latency[:, 2],
+                tick_ns=np.array(self._tick_ns, dtype=np.int64),
+                deadline_misses=self._latch.deadline_misses,
+                samples=self._index + 1,
+            )
 
 
 def _default_noise() -> NoiseIntensities:

@@ -12,6 +12,7 @@ Parameters:
         name (``/flutter/modal_sensor``); empty = every topic of the graph.
     chunk_size (int, bytes): close a chunk when it exceeds this size. Default 32 KiB.
     flush_period (double, s): close the open chunk at least this often. Default 1.0.
+    queue_depth (int): subscription history depth, at least the graph's. Default 1000.
     compression (string): chunk compression, ``none`` | ``zstd`` | ``lz4``. Default none.
     metadata (string[]): ``key=value`` pairs stored as bag custom data (``user.<key>``).
     scenario_file (string): scenario file whose text is stored in the bag. Default none.
@@ -20,21 +21,24 @@ Parameters:
 
 from __future__ import annotations
 
+import importlib
 import sys
 import time
 from typing import TYPE_CHECKING
 
 import rclpy
+import yaml
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
 from rclpy.exceptions import ParameterUninitializedException
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.parameter import Parameter
+from rclpy.qos import QoSProfile
 from rclpy.signals import SignalHandlerOptions
 
 from flutter_node_common.graph import MODAL_SENSOR, TOPICS, TopicSpec, qos_for
 
-from .errors import BagWriteError, RecorderError, UnknownTopicError
+from .errors import BagWriteError, RecorderError, UnknownTopicError, UnknownTypeError
 from .loss import LossReport
 from .qos import to_bag_qos
 from .session import LOSS_KEY, LOSS_RECORD, SESSION_RECORD, parse_key_values, session_data
@@ -49,6 +53,18 @@ if TYPE_CHECKING:
 __all__ = ['RecorderNode', 'main', 'select_topics']
 
 _ERROR_LOG_PERIOD_S = 5.0
+DEFAULT_QUEUE_DEPTH = 1000
+_PARAMETERS = (
+    'bag_path',
+    'topics',
+    'chunk_size',
+    'flush_period',
+    'queue_depth',
+    'compression',
+    'metadata',
+    'scenario_file',
+    'software_version',
+)
 
 
 def select_topics(
@@ -116,6 +132,15 @@ class RecorderNode(Node):
             ),
         )
         self.declare_parameter(
+            'queue_depth',
+            DEFAULT_QUEUE_DEPTH,
+            ParameterDescriptor(
+                description='subscription history depth (at least the graph QoS depth)',
+                integer_range=[IntegerRange(from_value=1, to_value=100_000, step=1)],
+                **read_only,
+            ),
+        )
+        self.declare_parameter(
             'compression',
             'none',
             ParameterDescriptor(description='none | zstd | lz4', **read_only),
@@ -150,8 +175,17 @@ class RecorderNode(Node):
             scenario_file=self._str('scenario_file'),
             software_version=self._str('software_version'),
         )
+        # Everything that can fail on a bad type is resolved before the bag is created.
         typestore = build_typestore()
+        plan = [
+            (spec, name, msg_schema(typestore, spec.msg_type), _message_class(spec.msg_type))
+            for spec, name in selection
+        ]
 
+        self._closed = False
+        self._last_error_log = 0.0
+        sensor_name = next((name for spec, name in selection if spec == MODAL_SENSOR), '')
+        self._loss = LossReport(sensor_topic=sensor_name)
         self._writer = BagWriter(
             bag_path,
             chunk_size=int(self.get_parameter('chunk_size').value),
@@ -161,20 +195,14 @@ class RecorderNode(Node):
         for key, value in session.items():
             self._writer.set_custom_data(key, value)
         self._writer.add_metadata(SESSION_RECORD, session)
-
-        sensor_name = next((name for spec, name in selection if spec == MODAL_SENSOR), '')
-        self._loss = LossReport(sensor_topic=sensor_name)
-        self._last_error_log = 0.0
-        self._closed = False
-        for spec, name in selection:
-            connection = self._writer.add_connection(
-                name, msg_schema(typestore, spec.msg_type), [to_bag_qos(qos_for(spec))]
-            )
+        depth = int(self.get_parameter('queue_depth').value)
+        for spec, name, schema, msg_class in plan:
+            connection = self._writer.add_connection(name, schema, [to_bag_qos(qos_for(spec))])
             self.create_subscription(
-                _message_class(spec.msg_type),
+                msg_class,
                 name,
                 self._make_callback(connection, is_sensor=spec == MODAL_SENSOR),
-                qos_for(spec),
+                self._subscription_qos(spec, depth),
                 raw=True,
             )
         self._writer.flush()
@@ -208,7 +236,20 @@ class RecorderNode(Node):
         return values
 
     def _parameter_names(self) -> list[str]:
-        return [*sorted(n for n in self._parameters if n != 'use_sim_time'), 'use_sim_time']
+        return [*_PARAMETERS, 'use_sim_time']
+
+    @staticmethod
+    def _subscription_qos(spec: TopicSpec, depth: int) -> QoSProfile:
+        """The graph's QoS with a deeper history: depth does not affect matching, and a
+        burst longer than the graph's depth (10 for control topics) would otherwise be
+        dropped silently by DDS while the executor is busy."""
+        qos = qos_for(spec)
+        return QoSProfile(
+            history=qos.history,
+            depth=max(qos.depth, depth),
+            reliability=qos.reliability,
+            durability=qos.durability,
+        )
 
     # -- recording -----------------------------------------------------------------------
     def _make_callback(self, connection: Connection, *, is_sensor: bool) -> Callable[[bytes], None]:
@@ -256,8 +297,6 @@ class RecorderNode(Node):
         self._closed = True
         self.destroy_timer(self._flush_timer)
         report = self._loss.as_dict()
-        import yaml  # noqa: PLC0415 (only on close)
-
         text = yaml.safe_dump(report, sort_keys=False).strip()
         try:
             self._writer.set_custom_data(LOSS_KEY, text)
@@ -281,11 +320,18 @@ class RecorderNode(Node):
 
 
 def _message_class(msgtype: str) -> type:
-    """Import the Python class of ``pkg/msg/Name``."""
-    import importlib  # noqa: PLC0415
+    """Import the Python class of ``pkg/msg/Name``.
 
+    Raises:
+        UnknownTypeError: The interface package is not built or not sourced.
+
+    """
     package, _, name = msgtype.split('/')
-    return getattr(importlib.import_module(f'{package}.msg'), name)
+    try:
+        return getattr(importlib.import_module(f'{package}.msg'), name)
+    except (ImportError, AttributeError) as err:
+        msg = f'message type {msgtype} is not importable (is its package built and sourced?)'
+        raise UnknownTypeError(msg) from err
 
 
 def main(args: list[str] | None = None) -> int:

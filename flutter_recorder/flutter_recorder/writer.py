@@ -135,6 +135,13 @@ class BagWriter:
         """Messages written so far."""
         return sum(self._counts.values())
 
+    @property
+    def time_range(self) -> tuple[int, int]:
+        """First and last message timestamps written [ns]; ``(0, 0)`` before any message."""
+        if not self.message_count:
+            return (0, 0)
+        return (self._start_ns, self._end_ns)
+
     def count(self, channel_id: int) -> int:
         """Messages written so far on one connection."""
         return self._counts[channel_id]

@@ -53,9 +53,20 @@ _MODE_TO_MSG = {
 }
 _MSG_TO_MODE = {value: mode for mode, value in _MODE_TO_MSG.items()}
 _P0_NAMES = {choice.name.lower(): choice for choice in P0Choice}
-_CONFIG_PARAMETERS = ('lambda_prime', 'beta', 'b0_bar', 'theta0', 'p0_choice', 'trace_limit',
-                      'actuator_limit', 'release_beta_min', 'design_a1', 'design_a2',
-                      'design_b0', 'design_b1')
+_CONFIG_PARAMETERS = (
+    'lambda_prime',
+    'beta',
+    'b0_bar',
+    'theta0',
+    'p0_choice',
+    'trace_limit',
+    'actuator_limit',
+    'release_beta_min',
+    'design_a1',
+    'design_a2',
+    'design_b0',
+    'design_b1',
+)
 
 
 class StrNode(Node):
@@ -70,47 +81,98 @@ class StrNode(Node):
         self._str = SelfTuningRegulator(config, mode=mode)
         self._last_sequence = -1
         self._rejected = 0
-        self._release_stamps: set[tuple[int, int]] = set()
+        self._seen_releases: set[int] = set()
         self._samples_since_release = -1
+        # Mode switches and releases wait for the sample they name (lockstep determinism).
+        self._pending_mode: tuple[int, ControllerMode] | None = None
+        self._pending_release: int | None = None
+        self._late_events = 0
 
-        self._command_pub = self.create_publisher(AileronCommand, AILERON_COMMAND.name,
-                                                  qos_for(AILERON_COMMAND))
+        self._command_pub = self.create_publisher(
+            AileronCommand, AILERON_COMMAND.name, qos_for(AILERON_COMMAND)
+        )
         self._state_pub = self.create_publisher(StrState, STR_STATE.name, qos_for(STR_STATE))
-        self.create_subscription(ModalSensorSample, MODAL_SENSOR.name, self._on_sample,
-                                 qos_for(MODAL_SENSOR))
-        self.create_subscription(StoresReleaseEvent, STORES_RELEASE.name,
-                                 self._on_stores_release, qos_for(STORES_RELEASE))
+        self.create_subscription(
+            ModalSensorSample, MODAL_SENSOR.name, self._on_sample, qos_for(MODAL_SENSOR)
+        )
+        self.create_subscription(
+            StoresReleaseEvent,
+            STORES_RELEASE.name,
+            self._on_stores_release,
+            qos_for(STORES_RELEASE),
+        )
         self.create_service(SetControllerMode, SET_CONTROLLER_MODE_SERVICE, self._on_set_mode)
         self.add_on_set_parameters_callback(self._validate_parameters)
         self.get_logger().info(
             f'STR: mode {mode.name}, lambda_prime {config.lambda_prime:g}, beta {config.beta:g},'
-            f' P0 {config.p0_choice.name}, trace limit {config.trace_limit}')
+            f' P0 {config.p0_choice.name}, trace limit {config.trace_limit}'
+        )
 
     # -- parameters -------------------------------------------------------------------------
     def _declare_parameters(self) -> None:
         defaults = StrConfig()
         model = defaults.design_model
-        declare(self, 'mode', 'fixed_gain', 'Controller mode at start-up',
-                constraints='open_loop, fixed_gain or adaptive')
-        declare(self, 'lambda_prime', defaults.lambda_prime,
-                "Control weighting lambda' of the GMV cost (2.6) [g/rad]",
-                value_range=float_range(0.0, 10.0))
-        declare(self, 'beta', defaults.beta, 'Nominal RLS forgetting factor beta [-]',
-                value_range=float_range(0.5, 1.0))
-        declare(self, 'b0_bar', 0.0,
-                'Fixed leading control coefficient b0_bar [g/rad]; 0 = the design model b0')
-        declare(self, 'theta0', [0.0],
-                'Initial estimate [f0, f1, g1/g0, g2/g0]; [0.0] = from the GMV design')
-        declare(self, 'p0_choice', defaults.p0_choice.name.lower(),
-                'Initial RLS covariance', constraints=', '.join(_P0_NAMES))
-        declare(self, 'trace_limit', defaults.trace_limit or 0.0,
-                'Wind-up safeguard: bound on trace(P); 0 disables it (the raw algorithm)',
-                value_range=float_range(0.0, 1e9))
-        declare(self, 'actuator_limit', defaults.actuator_limit, 'Aileron limit [rad]',
-                value_range=float_range(1e-4, 1.0))
-        declare(self, 'release_beta_min', defaults.release_beta_min,
-                'Smallest beta of the stores-release schedule (beta_p = 1 - 1/(p+1)) [-]',
-                value_range=float_range(0.01, 1.0))
+        declare(
+            self,
+            'mode',
+            'fixed_gain',
+            'Controller mode at start-up',
+            constraints='open_loop, fixed_gain or adaptive',
+        )
+        declare(
+            self,
+            'lambda_prime',
+            defaults.lambda_prime,
+            "Control weighting lambda' of the GMV cost (2.6) [g/rad]",
+            value_range=float_range(0.0, 10.0),
+        )
+        declare(
+            self,
+            'beta',
+            defaults.beta,
+            'Nominal RLS forgetting factor beta [-]',
+            value_range=float_range(0.5, 1.0),
+        )
+        declare(
+            self,
+            'b0_bar',
+            0.0,
+            'Fixed leading control coefficient b0_bar [g/rad]; 0 = the design model b0',
+        )
+        declare(
+            self,
+            'theta0',
+            [0.0],
+            'Initial estimate [f0, f1, g1/g0, g2/g0]; [0.0] = from the GMV design',
+        )
+        declare(
+            self,
+            'p0_choice',
+            defaults.p0_choice.name.lower(),
+            'Initial RLS covariance',
+            constraints=', '.join(_P0_NAMES),
+        )
+        declare(
+            self,
+            'trace_limit',
+            defaults.trace_limit or 0.0,
+            'Wind-up safeguard: bound on trace(P); 0 disables it (the raw algorithm)',
+            value_range=float_range(0.0, 1e9),
+        )
+        declare(
+            self,
+            'actuator_limit',
+            defaults.actuator_limit,
+            'Aileron limit [rad]',
+            value_range=float_range(1e-4, 1.0),
+        )
+        declare(
+            self,
+            'release_beta_min',
+            defaults.release_beta_min,
+            'Smallest beta of the stores-release schedule (beta_p = 1 - 1/(p+1)) [-]',
+            value_range=float_range(0.01, 1.0),
+        )
         declare(self, 'design_a1', model.a1, 'Design model a1 [-]')
         declare(self, 'design_a2', model.a2, 'Design model a2 [-]')
         declare(self, 'design_b0', model.b0, 'Design model b0 [g/rad]')
@@ -135,63 +197,111 @@ class StrNode(Node):
 
     # -- the loop ---------------------------------------------------------------------------
     def _on_sample(self, msg: ModalSensorSample) -> None:
+        if not math.isfinite(msg.y):
+            self._reject(msg, f'non-finite y = {msg.y}')
+            return
         if msg.sequence <= self._last_sequence:
             self._reject(msg, f'out of order (last {self._last_sequence})')
             return
+        self._apply_due_events(msg.sequence)
         try:
             step = self._str.step(msg.y)
-        except NonFiniteInputError as error:
+        except NonFiniteInputError as error:  # the core's own guard; state is untouched
             self._reject(msg, str(error))
             return
         self._last_sequence = msg.sequence
-        if self._samples_since_release >= 0:
-            self._samples_since_release += 1
         command = AileronCommand(
-            sample_stamp=msg.header.stamp, sample_sequence=msg.sequence,
-            commanded=step.u_commanded, applied=step.u_applied, saturated=step.saturated,
+            sample_stamp=msg.header.stamp,
+            sample_sequence=msg.sequence,
+            commanded=float(step.u_commanded),
+            applied=float(step.u_applied),
+            saturated=bool(step.saturated),
             mode=_MODE_TO_MSG[step.mode],
         )
         command.header.stamp = self.get_clock().now().to_msg()
         command.header.frame_id = 'aileron'
         self._command_pub.publish(command)
         state = StrState(
-            sample_index=msg.sequence, theta=list(step.theta), beta=step.beta,
-            samples_since_release=self._samples_since_release, p_trace=step.p_trace,
-            p_diagonal=list(step.p_diagonal), prediction_error=step.prediction_error,
-            adaptation_enabled=step.adapting, mode=_MODE_TO_MSG[step.mode],
+            sample_index=msg.sequence,
+            theta=[float(v) for v in step.theta],
+            beta=float(step.beta),
+            samples_since_release=self._samples_since_release,
+            p_trace=float(step.p_trace),
+            p_diagonal=[float(v) for v in step.p_diagonal],
+            prediction_error=float(step.prediction_error),
+            adaptation_enabled=bool(step.adapting),
+            mode=_MODE_TO_MSG[step.mode],
             rejected_samples=self._rejected,
+            late_events=self._late_events,
         )
         state.header = command.header
         self._state_pub.publish(state)
 
     def _reject(self, msg: ModalSensorSample, why: str) -> None:
         self._rejected += 1
-        self.get_logger().warning(f'sensor sample {msg.sequence} dropped: {why} '
-                                  f'({self._rejected} dropped so far)')
+        self.get_logger().warning(
+            f'sensor sample {msg.sequence} dropped: {why} ({self._rejected} dropped so far)'
+        )
 
-    def _on_stores_release(self, msg: StoresReleaseEvent) -> None:
-        key = (msg.header.stamp.sec, msg.header.stamp.nanosec)
-        if key in self._release_stamps:
-            return  # the same latched event seen again
-        self._release_stamps.add(key)
+    def _apply_due_events(self, sequence: int) -> None:
+        """Apply a pending mode switch or stores release that is due at this sample."""
+        if self._samples_since_release >= 0:
+            self._samples_since_release += 1
+        if self._pending_mode is not None and sequence >= self._pending_mode[0]:
+            self._set_mode(self._pending_mode[1], sequence)
+            self._pending_mode = None
+        if self._pending_release is not None and sequence >= self._pending_release:
+            self._start_release(sequence)
+            self._pending_release = None
+
+    def _set_mode(self, mode: ControllerMode, sequence: int) -> None:
+        self._str.set_mode(mode)
+        self.get_logger().info(f'controller mode -> {mode.name} at sample {sequence}')
+
+    def _start_release(self, sequence: int) -> None:
         self._str.start_stores_release()
         self._samples_since_release = 0
-        self.get_logger().info(f'stores release at sample {msg.sample_index}: beta schedule '
-                               'started')
+        self.get_logger().info(f'stores released: beta schedule started at sample {sequence}')
 
-    def _on_set_mode(self, request: SetControllerMode.Request,
-                     response: SetControllerMode.Response) -> SetControllerMode.Response:
+    def _on_stores_release(self, msg: StoresReleaseEvent) -> None:
+        if msg.sample_index in self._seen_releases:
+            return  # the same latched event seen again
+        self._seen_releases.add(msg.sample_index)
+        if msg.sample_index <= self._last_sequence:
+            self._late_events += 1
+            self.get_logger().warning(
+                f'stores release for sample {msg.sample_index} arrived at '
+                f'sample {self._last_sequence}: applied late'
+            )
+            self._start_release(self._last_sequence)
+        else:
+            self._pending_release = msg.sample_index
+
+    def _on_set_mode(
+        self, request: SetControllerMode.Request, response: SetControllerMode.Response
+    ) -> SetControllerMode.Response:
         response.previous_mode = _MODE_TO_MSG[self._str.mode]
         mode = _MSG_TO_MODE.get(request.mode)
         if mode is None:
             response.success = False
             response.message = f'unknown mode {request.mode}; expected 0, 1 or 2'
             return response
-        self._str.set_mode(mode)
         response.success = True
-        response.message = f'mode {mode.name}'
-        self.get_logger().info(f'controller mode -> {mode.name} at sample '
-                               f'{self._last_sequence}')
+        if request.effective_sample == 0:
+            self._set_mode(mode, self._last_sequence)
+            response.message = f'mode {mode.name} from now'
+        elif request.effective_sample <= self._last_sequence:
+            self._late_events += 1
+            response.late = True
+            self._set_mode(mode, self._last_sequence)
+            response.message = (
+                f'mode {mode.name}: sample {request.effective_sample} already '
+                f'passed, applied at {self._last_sequence}'
+            )
+            self.get_logger().warning(response.message)
+        else:
+            self._pending_mode = (request.effective_sample, mode)
+            response.message = f'mode {mode.name} from sample {request.effective_sample}'
         return response
 
 
@@ -207,15 +317,20 @@ def config_from_parameters(values: dict[str, Any]) -> StrConfig:
     """Build and validate an ``StrConfig`` from parameter values (raises ConfigurationError)."""
     p0_name = str(values['p0_choice'])
     if p0_name not in _P0_NAMES:
-        raise ConfigurationError(f'p0_choice must be one of {", ".join(_P0_NAMES)}, '
-                                 f'not {p0_name!r}')
+        raise ConfigurationError(
+            f'p0_choice must be one of {", ".join(_P0_NAMES)}, not {p0_name!r}'
+        )
     theta0 = [float(v) for v in values['theta0']]
     if theta0 != [0.0] and len(theta0) != 4:
         raise ConfigurationError(f'theta0 needs 4 values, got {len(theta0)}')
     if not all(math.isfinite(v) for v in theta0):
         raise ConfigurationError('theta0 must be finite')
-    model = ArmaxModel(a1=values['design_a1'], a2=values['design_a2'],
-                       b0=values['design_b0'], b1=values['design_b1'])
+    model = ArmaxModel(
+        a1=values['design_a1'],
+        a2=values['design_a2'],
+        b0=values['design_b0'],
+        b1=values['design_b1'],
+    )
     return replace(
         StrConfig(),
         design_model=model,

@@ -11,7 +11,10 @@ Every action is published as a SupervisorEvent.
 
 from __future__ import annotations
 
+import math
+
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 
 from flutter_msgs.msg import (
@@ -20,6 +23,7 @@ from flutter_msgs.msg import (
     ModalSensorSample,
     StoresReleaseEvent,
     SupervisorEvent,
+    SupervisorStatus,
 )
 from flutter_msgs.srv import ReleaseStores, SetControllerMode
 from flutter_node_common.graph import (
@@ -31,6 +35,7 @@ from flutter_node_common.graph import (
     SET_CONTROLLER_MODE_SERVICE,
     STORES_RELEASE,
     SUPERVISOR_EVENTS,
+    SUPERVISOR_STATUS,
     qos_for,
 )
 from flutter_node_common.parameters import declare, float_range, int_range
@@ -46,28 +51,62 @@ class SupervisorNode(Node):
     def __init__(self) -> None:
         super().__init__('supervisor')
         self._release_time = declare(
-            self, 'stores_release_time', -1.0,
-            'Release the stores at this simulated time [s]; negative = only on request')
+            self,
+            'stores_release_time',
+            -1.0,
+            'Release the stores at this simulated time [s]; negative = only on request',
+        )
         self._onset_ratio = declare(
-            self, 'adaptive_onset_speed_ratio', 1.0,
+            self,
+            'adaptive_onset_speed_ratio',
+            1.0,
             'Switch the STR to adaptive when V/Vf reaches this; 0 = never',
-            value_range=float_range(0.0, 3.0))
+            value_range=float_range(0.0, 3.0),
+        )
         self._watch = LoopWatch(
-            window=declare(self, 'watch_window_samples', 100,
-                           'Samples in the divergence-watch window',
-                           value_range=int_range(1, 100000)),
-            rms_y_limit=declare(self, 'divergence_rms_y', 2.0,
-                                'Rms y over the window that counts as divergence [g]',
-                                value_range=float_range(0.0, 1e6)),
-            saturation_limit=declare(self, 'divergence_saturation', 0.5,
-                                     'Share of saturated commands that counts as divergence',
-                                     value_range=float_range(0.0, 1.0)),
-            loss_after=declare(self, 'controller_loss_samples', 10,
-                               'Sensor samples without a command that declare the STR lost',
-                               value_range=int_range(1, 100000)),
+            window=declare(
+                self,
+                'watch_window_samples',
+                100,
+                'Samples in the divergence-watch window',
+                value_range=int_range(1, 100000),
+            ),
+            rms_y_limit=declare(
+                self,
+                'divergence_rms_y',
+                0.5,
+                'Rms y over the window that counts as divergence [g]',
+                value_range=float_range(0.0, 1e6),
+            ),
+            saturation_limit=declare(
+                self,
+                'divergence_saturation',
+                0.5,
+                'Share of saturated commands that counts as divergence',
+                value_range=float_range(0.0, 1.0),
+            ),
+            loss_after=declare(
+                self,
+                'controller_loss_samples',
+                10,
+                'Sensor samples without a command that declare the STR lost',
+                value_range=int_range(1, 100000),
+            ),
+        )
+        self._lead = declare(
+            self,
+            'event_lead_samples',
+            50,
+            'Samples ahead of its effective sample that an event is sent; keeps lockstep '
+            'runs deterministic while transport takes less than this',
+            value_range=int_range(1, 100000),
         )
         self._sample_index = 0
         self._dt = 0.01
+        self._last_condition: tuple[int, float] | None = None  # (sample index, V/Vf)
+        self._switch_sample: int | None = None  # effective sample of the adaptive switch
+        self._switch_failed = False
+        self._held_sample: ModalSensorSample | None = None
         self._speed_ratio = 0.0
         self._stores_released = False
         self._str_mode: int | None = None
@@ -76,31 +115,75 @@ class SupervisorNode(Node):
         self._health = Health.OK
         self._lost = False
 
-        self._release_pub = self.create_publisher(StoresReleaseEvent, STORES_RELEASE.name,
-                                                  qos_for(STORES_RELEASE))
-        self._event_pub = self.create_publisher(SupervisorEvent, SUPERVISOR_EVENTS.name,
-                                                qos_for(SUPERVISOR_EVENTS))
-        self._diagnostics_pub = self.create_publisher(DiagnosticArray, DIAGNOSTICS_TOPIC.name,
-                                                      qos_for(DIAGNOSTICS_TOPIC))
-        self.create_subscription(ModalSensorSample, MODAL_SENSOR.name, self._on_sample,
-                                 qos_for(MODAL_SENSOR))
-        self.create_subscription(AileronCommand, AILERON_COMMAND.name, self._on_command,
-                                 qos_for(AILERON_COMMAND))
-        self.create_subscription(FlightCondition, FLIGHT_CONDITION.name, self._on_condition,
-                                 qos_for(FLIGHT_CONDITION))
+        self._release_pub = self.create_publisher(
+            StoresReleaseEvent, STORES_RELEASE.name, qos_for(STORES_RELEASE)
+        )
+        self._event_pub = self.create_publisher(
+            SupervisorEvent, SUPERVISOR_EVENTS.name, qos_for(SUPERVISOR_EVENTS)
+        )
+        self._status_pub = self.create_publisher(
+            SupervisorStatus, SUPERVISOR_STATUS.name, qos_for(SUPERVISOR_STATUS)
+        )
+        self._diagnostics_pub = self.create_publisher(
+            DiagnosticArray, DIAGNOSTICS_TOPIC.name, qos_for(DIAGNOSTICS_TOPIC)
+        )
+        self.create_subscription(
+            ModalSensorSample, MODAL_SENSOR.name, self._on_sample, qos_for(MODAL_SENSOR)
+        )
+        self.create_subscription(
+            AileronCommand, AILERON_COMMAND.name, self._on_command, qos_for(AILERON_COMMAND)
+        )
+        self.create_subscription(
+            FlightCondition, FLIGHT_CONDITION.name, self._on_condition, qos_for(FLIGHT_CONDITION)
+        )
         self.create_service(ReleaseStores, RELEASE_STORES_SERVICE, self._on_release_request)
         self._mode_client = self.create_client(SetControllerMode, SET_CONTROLLER_MODE_SERVICE)
         self.create_timer(1.0, self._publish_diagnostics)  # node clock: sim time in lockstep
+        # Retries a pending mode switch while the STR's service is still being discovered.
+        self.create_timer(
+            0.02, self._maybe_switch_mode, clock=Clock(clock_type=ClockType.STEADY_TIME)
+        )
 
     # -- inputs -----------------------------------------------------------------------------
     def _on_sample(self, msg: ModalSensorSample) -> None:
         self._sample_index = msg.sequence
         self._watch.on_sample(msg.y)
-        if (self._release_time >= 0.0 and not self._stores_released
-                and msg.sequence * self._dt >= self._release_time - 1e-9):
-            self._release(StoresReleaseEvent.SOURCE_SCHEDULE,
-                          f'scheduled at t = {self._release_time:g} s')
+        if self._release_time >= 0.0 and not self._stores_released:
+            release_sample = round(self._release_time / self._dt)
+            if msg.sequence >= release_sample - self._lead:
+                self._release(
+                    StoresReleaseEvent.SOURCE_SCHEDULE,
+                    f'scheduled at t = {self._release_time:g} s',
+                    effective_sample=max(release_sample, msg.sequence + 1),
+                )
         self._check_health()
+        if self._awaiting_switch():
+            # In lockstep the plant waits for this status: holding it until the STR has
+            # acknowledged the switch makes the switch land on the requested sample.
+            self._held_sample = msg
+        else:
+            self._publish_status(msg)
+
+    def _awaiting_switch(self) -> bool:
+        return (
+            self._switch_sample is not None
+            and not self._mode_switched
+            and not self._switch_failed
+            and self._str_mode in (None, AileronCommand.MODE_FIXED_GAIN)
+        )
+
+    def _publish_status(self, sample: ModalSensorSample) -> None:
+        status = SupervisorStatus(
+            sample_index=sample.sequence,
+            health=int(self._health),
+            rms_y=self._watch.rms_y,
+            saturation_fraction=self._watch.saturation_fraction,
+            controller_lost=self._watch.controller_lost,
+            stores_released=self._stores_released,
+            mode_switch_sample=-1 if self._switch_sample is None else self._switch_sample,
+        )
+        status.header.stamp = sample.header.stamp
+        self._status_pub.publish(status)
 
     def _on_command(self, msg: AileronCommand) -> None:
         self._watch.on_command(msg.saturated)
@@ -111,38 +194,71 @@ class SupervisorNode(Node):
         self._speed_ratio = msg.speed_ratio
         if msg.dt > 0.0:
             self._dt = msg.dt
+        if self._onset_ratio > 0.0 and self._switch_sample is None:
+            self._switch_sample = self._onset_sample(msg.sample_index, msg.speed_ratio)
+        self._last_condition = (msg.sample_index, msg.speed_ratio)
         self._maybe_switch_mode()
 
+    def _onset_sample(self, index: int, speed_ratio: float) -> int | None:
+        """The sample at which V reaches the onset speed, once it is known well enough ahead.
+
+        Computed from the content of flight-condition messages only (not from when they
+        arrive), so the switch lands on the same sample in every lockstep run.
+        """
+        if speed_ratio >= self._onset_ratio:
+            return index + self._lead
+        if self._last_condition is None or index <= self._last_condition[0]:
+            return None
+        rate = (speed_ratio - self._last_condition[1]) / (index - self._last_condition[0])
+        if rate <= 0.0:
+            return None
+        crossing = index + math.ceil((self._onset_ratio - speed_ratio) / rate - 1e-9)
+        return crossing if crossing - index <= self._lead else None
+
     # -- stores release ---------------------------------------------------------------------
-    def _on_release_request(self, request: ReleaseStores.Request,
-                            response: ReleaseStores.Response) -> ReleaseStores.Response:
-        response.sample_index = self._sample_index
+    def _on_release_request(
+        self, request: ReleaseStores.Request, response: ReleaseStores.Response
+    ) -> ReleaseStores.Response:
         if self._stores_released:
             response.accepted = False
+            response.sample_index = self._sample_index
             response.message = 'stores already released'
             return response
-        self._release(StoresReleaseEvent.SOURCE_REQUEST, request.reason or 'requested')
+        effective = self._sample_index + self._lead
+        self._release(
+            StoresReleaseEvent.SOURCE_REQUEST,
+            request.reason or 'requested',
+            effective_sample=effective,
+        )
         response.accepted = True
-        response.message = f'stores released at sample {self._sample_index}'
+        response.sample_index = effective
+        response.message = f'stores release from sample {effective}'
         return response
 
-    def _release(self, source: int, reason: str) -> None:
+    def _release(self, source: int, reason: str, *, effective_sample: int) -> None:
         self._stores_released = True
-        event = StoresReleaseEvent(sample_index=self._sample_index, source=source, reason=reason)
+        event = StoresReleaseEvent(sample_index=effective_sample, source=source, reason=reason)
         event.header.stamp = self.get_clock().now().to_msg()
         self._release_pub.publish(event)
-        self._event(SupervisorEvent.ACTION_STORES_RELEASE, f'stores release: {reason}')
+        self._event(
+            SupervisorEvent.ACTION_STORES_RELEASE,
+            f'stores release from sample {effective_sample}: {reason}',
+        )
 
     # -- mode management --------------------------------------------------------------------
     def _maybe_switch_mode(self) -> None:
-        if (self._onset_ratio <= 0.0 or self._mode_switched or self._mode_request_pending
-                or self._str_mode != AileronCommand.MODE_FIXED_GAIN
-                or self._speed_ratio < self._onset_ratio):
-            return
-        if not self._mode_client.service_is_ready():
+        if (
+            self._switch_sample is None
+            or self._mode_switched
+            or self._mode_request_pending
+            or self._str_mode != AileronCommand.MODE_FIXED_GAIN
+            or not self._mode_client.service_is_ready()
+        ):
             return
         self._mode_request_pending = True
-        request = SetControllerMode.Request(mode=AileronCommand.MODE_ADAPTIVE)
+        request = SetControllerMode.Request(
+            mode=AileronCommand.MODE_ADAPTIVE, effective_sample=self._switch_sample
+        )
         future = self._mode_client.call_async(request)
         future.add_done_callback(self._on_mode_switched)
 
@@ -152,11 +268,22 @@ class SupervisorNode(Node):
         if response is None or not response.success:
             detail = response.message if response is not None else 'no response'
             self.get_logger().error(f'mode switch failed: {detail}')
+            self._switch_failed = True
+            self._release_held_status()
             return
         self._mode_switched = True
-        self._event(SupervisorEvent.ACTION_MODE_SWITCH,
-                    f'ADAPTIVE at V/Vf = {self._speed_ratio:.3f}',
-                    mode=AileronCommand.MODE_ADAPTIVE)
+        self._event(
+            SupervisorEvent.ACTION_MODE_SWITCH,
+            f'ADAPTIVE from sample {self._switch_sample} (V/Vf = {self._speed_ratio:.3f}'
+            f'{", late" if response.late else ""})',
+            mode=AileronCommand.MODE_ADAPTIVE,
+        )
+        self._release_held_status()
+
+    def _release_held_status(self) -> None:
+        if self._held_sample is not None:
+            self._publish_status(self._held_sample)
+            self._held_sample = None
 
     # -- health -----------------------------------------------------------------------------
     def _check_health(self) -> None:
@@ -164,8 +291,10 @@ class SupervisorNode(Node):
         if lost != self._lost:
             self._lost = lost
             if lost:
-                self._event(SupervisorEvent.ACTION_CONTROLLER_LOST,
-                            f'no command for {self._watch.samples_without_command} samples')
+                self._event(
+                    SupervisorEvent.ACTION_CONTROLLER_LOST,
+                    f'no command for {self._watch.samples_without_command} samples',
+                )
             else:
                 self._event(SupervisorEvent.ACTION_CONTROLLER_BACK, 'commands resumed')
         health = self._watch.health
@@ -179,18 +308,21 @@ class SupervisorNode(Node):
             self._publish_diagnostics()
 
     def _health_text(self) -> str:
-        return (f'rms y {self._watch.rms_y:.3f} g, saturated '
-                f'{100 * self._watch.saturation_fraction:.0f} %, '
-                f'{"controller lost" if self._watch.controller_lost else "controller alive"}')
+        return (
+            f'rms y {self._watch.rms_y:.3f} g, saturated '
+            f'{100 * self._watch.saturation_fraction:.0f} %, '
+            f'{"controller lost" if self._watch.controller_lost else "controller alive"}'
+        )
 
     def _publish_diagnostics(self) -> None:
         status = DiagnosticStatus(
-            level=bytes([int(self._health)]), name='flutter_str: loop', hardware_id='flutter',
+            level=bytes([int(self._health)]),
+            name='flutter_str: loop',
+            hardware_id='flutter',
             message=self._health_text(),
             values=[
                 KeyValue(key='rms_y_g', value=f'{self._watch.rms_y:.6g}'),
-                KeyValue(key='saturation_fraction',
-                         value=f'{self._watch.saturation_fraction:.4f}'),
+                KeyValue(key='saturation_fraction', value=f'{self._watch.saturation_fraction:.4f}'),
                 KeyValue(key='controller_lost', value=str(self._watch.controller_lost)),
                 KeyValue(key='speed_ratio', value=f'{self._speed_ratio:.4f}'),
                 KeyValue(key='stores_released', value=str(self._stores_released)),
@@ -202,8 +334,9 @@ class SupervisorNode(Node):
         self._diagnostics_pub.publish(array)
 
     def _event(self, action: int, detail: str, *, mode: int = 0) -> None:
-        event = SupervisorEvent(sample_index=self._sample_index, action=action, mode=mode,
-                                detail=detail)
+        event = SupervisorEvent(
+            sample_index=self._sample_index, action=action, mode=mode, detail=detail
+        )
         event.header.stamp = self.get_clock().now().to_msg()
         self._event_pub.publish(event)
         self.get_logger().info(f'event at sample {self._sample_index}: {detail}')

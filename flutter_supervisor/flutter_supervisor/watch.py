@@ -69,8 +69,9 @@ class LoopWatch:
     def diverging(self) -> bool:
         """True when the window shows divergence (needs a full window)."""
         full = len(self._y) >= self.window
-        return full and (self.rms_y > self.rms_y_limit
-                         or self.saturation_fraction > self.saturation_limit)
+        return full and (
+            self.rms_y > self.rms_y_limit or self.saturation_fraction > self.saturation_limit
+        )
 
     @property
     def health(self) -> Health:

@@ -21,6 +21,10 @@ from pathlib import Path
 
 import rclpy
 from builtin_interfaces.msg import Time
+from rclpy.executors import ExternalShutdownException
+from rclpy.node import Node
+from rosgraph_msgs.msg import Clock
+
 from flutter_msgs.msg import (
     AileronCommand,
     FlightCondition,
@@ -28,10 +32,6 @@ from flutter_msgs.msg import (
     PlantStatus,
     StrState,
 )
-from rclpy.executors import ExternalShutdownException
-from rclpy.node import Node
-from rosgraph_msgs.msg import Clock
-
 from flutter_node_common.graph import (
     AILERON_COMMAND,
     CLOCK_TOPIC,
@@ -83,12 +83,14 @@ class GraphPublisher(Node):
             )
         self.counts = dict.fromkeys(self.pubs, 0)
         self.sent_sequences: list[int] = []
+        self.send_times_ns: list[int] = []
         self.index = 0
 
     def wait_for_subscribers(self) -> bool:
         deadline = time.monotonic() + self.options.wait
         while time.monotonic() < deadline:
             if all(p.get_subscription_count() > 0 for p in self.pubs.values()):
+                time.sleep(0.5)  # let the subscriber side finish matching too
                 return True
             time.sleep(0.05)
         return False
@@ -110,6 +112,7 @@ class GraphPublisher(Node):
         sample.header.frame_id = 'flutter_mode'
         self._publish(MODAL_SENSOR.name, sample)
         self.sent_sequences.append(seq)
+        self.send_times_ns.append(time.time_ns())
         command = AileronCommand(sample_stamp=stamp, sample_sequence=seq, commanded=0.01)
         command.header.stamp = stamp
         self._publish(AILERON_COMMAND.name, command)
@@ -145,6 +148,7 @@ def main() -> int:
             print('graph_publisher: no subscriber on every topic in time', file=sys.stderr)
             code = 3
         else:
+            print('graph_publisher: publishing', flush=True)
             period = 1.0 / options.rate
             next_t = time.monotonic()
             while node.step():
@@ -157,7 +161,13 @@ def main() -> int:
         if options.report:
             resolved = {node.resolve_topic_name(k): v for k, v in node.counts.items()}
             options.report.write_text(
-                json.dumps({'counts': resolved, 'sequences': node.sent_sequences})
+                json.dumps(
+                    {
+                        'counts': resolved,
+                        'sequences': node.sent_sequences,
+                        'send_times_ns': node.send_times_ns,
+                    }
+                )
             )
         node.destroy_node()
         rclpy.try_shutdown()

@@ -1,0 +1,128 @@
+"""Runs a scenario's node graph in separate processes and watches it from the test process.
+
+The test process joins the run's isolated domain with its own rclpy Context and an observer
+node that keeps every message of the graph's main topics. The plant is told to wait for the
+observer too, so no sample is missed.
+"""
+
+from __future__ import annotations
+
+import threading
+import time
+from collections import defaultdict
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+import rclpy
+from rclpy.context import Context
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.node import Node
+
+from flutter_bringup.runner import NodeProcess, RunResult, run_scenario
+from flutter_bringup.scenario import SENSOR_SUBSCRIBERS, find_scenario, load_scenario
+from flutter_msgs.msg import (
+    AileronCommand,
+    FlightCondition,
+    ModalSensorSample,
+    PlantStatus,
+    StrState,
+    SupervisorEvent,
+)
+from flutter_node_common.graph import (
+    AILERON_COMMAND,
+    FLIGHT_CONDITION,
+    MODAL_SENSOR,
+    PLANT_STATUS,
+    STR_STATE,
+    SUPERVISOR_EVENTS,
+    qos_for,
+)
+
+if TYPE_CHECKING:
+    from collections.abc import Callable
+
+__all__ = ['GraphRun', 'run_graph']
+
+_WATCHED = (
+    (MODAL_SENSOR, ModalSensorSample),
+    (AILERON_COMMAND, AileronCommand),
+    (STR_STATE, StrState),
+    (FLIGHT_CONDITION, FlightCondition),
+    (PLANT_STATUS, PlantStatus),
+    (SUPERVISOR_EVENTS, SupervisorEvent),
+)
+
+
+@dataclass
+class GraphRun:
+    """What a run produced: the runner's result and every message the observer saw."""
+
+    result: RunResult
+    messages: dict[str, list[Any]] = field(default_factory=lambda: defaultdict(list))
+
+    def of(self, topic: str) -> list[Any]:
+        """Messages seen on a topic (relative name)."""
+        return self.messages[topic]
+
+
+def run_graph(
+    scenario: str,
+    *,
+    domain_id: int,
+    env: dict[str, str],
+    output_root: Path,
+    overrides: dict[str, Any] | None = None,
+    record: bool = False,
+    on_started: Callable[[dict[str, NodeProcess], Node], None] | None = None,
+    wall_timeout: float = 120.0,
+) -> GraphRun:
+    """Run a scenario to the end while observing it; ``on_started`` may act on the graph."""
+    overrides = dict(overrides or {})
+    loaded = load_scenario(find_scenario(scenario), overrides=overrides)
+    subscribers = sum(
+        loaded.node(n) is not None and (record or n != 'recorder') for n in SENSOR_SUBSCRIBERS
+    )
+    overrides.setdefault('plant.wait_for_subscribers', subscribers + 1)  # + the observer
+    loaded = load_scenario(find_scenario(scenario), overrides=overrides)
+
+    context = Context()
+    rclpy.init(context=context, domain_id=domain_id)
+    node = Node('test_observer', namespace=loaded.namespace, context=context)
+    executor = SingleThreadedExecutor(context=context)
+    executor.add_node(node)
+    messages: dict[str, list[Any]] = defaultdict(list)
+    lock = threading.Lock()
+    for spec, msg_type in _WATCHED:
+
+        def keep(msg: Any, name: str = spec.name) -> None:
+            with lock:
+                messages[name].append(msg)
+
+        node.create_subscription(msg_type, spec.name, keep, qos_for(spec))
+    stop = threading.Event()
+
+    def spin() -> None:
+        while not stop.is_set() and context.ok():
+            executor.spin_once(timeout_sec=0.05)
+
+    spinner = threading.Thread(target=spin, daemon=True)
+    spinner.start()
+    try:
+        result = run_scenario(
+            loaded,
+            output_root=output_root,
+            record=record,
+            wall_timeout=wall_timeout,
+            env=env,
+            echo=True,
+            on_started=(lambda nodes: on_started(nodes, node)) if on_started else None,
+        )
+        time.sleep(0.2)
+    finally:
+        stop.set()
+        spinner.join(timeout=5)
+        executor.shutdown()
+        node.destroy_node()
+        rclpy.try_shutdown(context=context)
+    return GraphRun(result=result, messages=messages)

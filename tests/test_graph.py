@@ -1,0 +1,329 @@
+"""Integration tests of the node graph: real nodes, separate processes, loopback DDS.
+
+Each test runs in its own ROS domain, limited to localhost (fixtures in conftest.py).
+"""
+
+from __future__ import annotations
+
+import itertools
+import math
+import os
+import signal
+import threading
+import time
+from typing import TYPE_CHECKING
+
+import numpy as np
+import pytest
+from graph_harness import GraphRun, run_graph
+from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
+from rcl_interfaces.srv import SetParameters
+
+from flutter_msgs.msg import AileronCommand, ModalSensorSample, SupervisorEvent
+from flutter_node_common.graph import MODAL_SENSOR, qos_for
+
+if TYPE_CHECKING:
+    from pathlib import Path
+
+    from rclpy.node import Node
+
+    from flutter_bringup.runner import NodeProcess
+
+DT = 0.01
+ACTUATOR_LIMIT = 0.1
+
+
+def _y(run: GraphRun) -> np.ndarray:
+    samples = sorted(run.of('modal_sensor'), key=lambda m: m.sequence)
+    return np.array([m.y for m in samples])
+
+
+def _applied(run: GraphRun) -> np.ndarray:
+    return np.array(
+        [c.applied for c in sorted(run.of('aileron_command'), key=lambda c: c.sample_sequence)]
+    )
+
+
+def _rms(x: np.ndarray) -> float:
+    return float(np.sqrt(np.mean(np.square(x))))
+
+
+def _assert_stable(run: GraphRun, what: str) -> None:
+    y, u = _y(run), _applied(run)
+    assert len(y) > 500, f'{what}: only {len(y)} samples'
+    assert np.all(np.isfinite(y)) and np.all(np.isfinite(u)), what
+    assert np.max(np.abs(u)) <= ACTUATOR_LIMIT + 1e-12, f'{what}: |u| beyond the limit'
+    late, early = _rms(y[-300:]), _rms(y[-800:-500])
+    assert late < 3.0 * early + 1e-3, f'{what}: rms y grew from {early:.4g} to {late:.4g}'
+
+
+def _assert_diverges(run: GraphRun, reference: GraphRun) -> None:
+    y, y_ref = _y(run), _y(reference)
+    assert _rms(y[-300:]) > 10.0 * _rms(y_ref[-300:]), (
+        f'open loop rms y {_rms(y[-300:]):.4g} vs closed loop {_rms(y_ref[-300:]):.4g}'
+    )
+    assert _rms(y[-300:]) > 5.0 * _rms(y[100:400]), 'open-loop output did not grow'
+
+
+PAPER_CASES = {
+    'constant parameters (1.3 Vf)': ('constant_speed', {}),
+    'slowly varying (ramp 0.9 -> 1.3 Vf)': ('speed_ramp', {'duration': 30.0}),
+    'stores release at 1.3 Vf': ('stores_release', {'duration': 20.0}),
+}
+CONTROLLERS = {
+    'open loop': {'str.mode': 'open_loop', 'supervisor.adaptive_onset_speed_ratio': 0.0},
+    'fixed gain': {'str.mode': 'fixed_gain', 'supervisor.adaptive_onset_speed_ratio': 0.0},
+    'STR': {'str.mode': 'fixed_gain'},  # the supervisor switches it to adaptive at V >= Vf
+}
+
+
+@pytest.mark.timeout(240)
+@pytest.mark.parametrize('case', list(PAPER_CASES))
+def test_paper_case_open_loop_diverges_and_controllers_hold(
+    case: str, ros_domain: int, ros_env: dict, tmp_path: Path
+) -> None:
+    scenario, base = PAPER_CASES[case]
+    runs = {}
+    for controller, overrides in CONTROLLERS.items():
+        runs[controller] = run_graph(
+            scenario,
+            domain_id=ros_domain,
+            env=ros_env,
+            output_root=tmp_path,
+            overrides={'duration': 20.0, 'seed': 11, **base, **overrides},
+        )
+        assert runs[controller].result.ok, runs[controller].result.failures
+    _assert_stable(runs['fixed gain'], f'{case}: fixed gain')
+    _assert_stable(runs['STR'], f'{case}: STR')
+    _assert_diverges(runs['open loop'], runs['STR'])
+    modes = {c.mode for c in runs['STR'].of('aileron_command')}
+    assert AileronCommand.MODE_ADAPTIVE in modes, f'{case}: the STR never adapted'
+
+
+@pytest.mark.timeout(120)
+def test_stores_release_starts_beta_schedule(
+    ros_domain: int, ros_env: dict, tmp_path: Path
+) -> None:
+    run = run_graph(
+        'stores_release',
+        domain_id=ros_domain,
+        env=ros_env,
+        output_root=tmp_path,
+        overrides={'duration': 15.0},
+    )
+    assert run.result.ok, run.result.failures
+    states = sorted(run.of('str_state'), key=lambda s: s.sample_index)
+    released = [s for s in states if s.samples_since_release >= 0]
+    assert released, 'the STR never started the beta schedule'
+    first = released[0]
+    assert abs(first.sample_index * DT - 10.0) < 0.1, first.sample_index
+    nominal = states[0].beta
+    assert first.beta < 0.9 * nominal, f'beta {first.beta} did not drop from {nominal}'
+    betas = [s.beta for s in released]
+    assert all(b2 >= b1 - 1e-12 for b1, b2 in itertools.pairwise(betas)), (
+        'beta must recover monotonically'
+    )
+    assert math.isclose(betas[-1], nominal, rel_tol=1e-3)
+    events = [
+        e for e in run.of('supervisor_events') if e.action == SupervisorEvent.ACTION_STORES_RELEASE
+    ]
+    assert len(events) == 1
+    conditions = run.of('flight_condition')
+    assert any(c.stores == 1 for c in conditions), 'the plant never reported release'
+
+
+@pytest.mark.timeout(120)
+def test_ramp_switches_to_adaptive_at_flutter_speed(
+    ros_domain: int, ros_env: dict, tmp_path: Path
+) -> None:
+    run = run_graph(
+        'speed_ramp',
+        domain_id=ros_domain,
+        env=ros_env,
+        output_root=tmp_path,
+        overrides={'duration': 14.0},
+    )
+    assert run.result.ok, run.result.failures
+    commands = sorted(run.of('aileron_command'), key=lambda c: c.sample_sequence)
+    adaptive = [c.sample_sequence for c in commands if c.mode == AileronCommand.MODE_ADAPTIVE]
+    assert adaptive, 'never switched to adaptive'
+    switch_time = adaptive[0] * DT
+    # V/Vf = 0.9 + 0.4 t / 20 reaches 1.0 at t = 5 s.
+    assert 5.0 - 1e-9 <= switch_time < 5.2, f'switched at t = {switch_time:.2f} s'
+    assert all(
+        c.mode == AileronCommand.MODE_FIXED_GAIN
+        for c in commands
+        if c.sample_sequence < adaptive[0]
+    )
+    events = [
+        e for e in run.of('supervisor_events') if e.action == SupervisorEvent.ACTION_MODE_SWITCH
+    ]
+    assert len(events) == 1 and events[0].mode == AileronCommand.MODE_ADAPTIVE
+
+
+def _set_parameter(node: Node, name: str, value: ParameterValue) -> tuple[bool, str]:
+    client = node.create_client(SetParameters, '/flutter/str/set_parameters')
+    assert client.wait_for_service(timeout_sec=10.0), 'STR parameter service not found'
+    future = client.call_async(
+        SetParameters.Request(parameters=[Parameter(name=name, value=value)])
+    )
+    deadline = time.monotonic() + 10.0
+    while not future.done():
+        assert time.monotonic() < deadline, 'set_parameters timed out'
+        time.sleep(0.01)
+    result = future.result().results[0]
+    return result.successful, result.reason
+
+
+@pytest.mark.timeout(120)
+def test_bad_parameter_is_rejected_and_node_keeps_running(
+    ros_domain: int, ros_env: dict, tmp_path: Path
+) -> None:
+    outcomes: dict[str, tuple[bool, str]] = {}
+    count_at_change: list[int] = []
+
+    def change(nodes: dict[str, NodeProcess], node: Node) -> None:
+        def worker() -> None:
+            time.sleep(3.0)
+            double = ParameterType.PARAMETER_DOUBLE
+            string = ParameterType.PARAMETER_STRING
+            outcomes['beta'] = _set_parameter(
+                node, 'beta', ParameterValue(type=double, double_value=1.5)
+            )
+            outcomes['p0_choice'] = _set_parameter(
+                node, 'p0_choice', ParameterValue(type=string, string_value='bogus')
+            )
+            outcomes['design_b0'] = _set_parameter(
+                node, 'design_b0', ParameterValue(type=double, double_value=0.0)
+            )
+            outcomes['lambda_prime'] = _set_parameter(
+                node, 'lambda_prime', ParameterValue(type=double, double_value=0.3)
+            )
+            count_at_change.append(1)
+
+        threading.Thread(target=worker, daemon=True).start()
+
+    run = run_graph(
+        'constant_speed',
+        domain_id=ros_domain,
+        env=ros_env,
+        output_root=tmp_path,
+        on_started=change,
+        overrides={'duration': 8.0, 'lockstep': False},
+    )
+    assert run.result.ok, run.result.failures
+    assert count_at_change, 'parameter changes did not complete'
+    for name in ('beta', 'p0_choice', 'design_b0'):
+        ok, reason = outcomes[name]
+        assert not ok and reason, f'{name}: bad value accepted'
+    assert outcomes['lambda_prime'][0], outcomes['lambda_prime']
+    commands = run.of('aileron_command')
+    assert len(commands) > 700, 'the STR stopped answering'
+    _assert_stable(run, 'after rejected parameters')
+
+
+@pytest.mark.timeout(120)
+def test_nan_sample_never_produces_non_finite_command(
+    ros_domain: int, ros_env: dict, tmp_path: Path
+) -> None:
+    def inject(nodes: dict[str, NodeProcess], node: Node) -> None:
+        publisher = node.create_publisher(
+            ModalSensorSample, MODAL_SENSOR.name, qos_for(MODAL_SENSOR)
+        )
+
+        def worker() -> None:
+            time.sleep(3.0)
+            for value in (math.nan, math.inf, -math.inf):
+                publisher.publish(ModalSensorSample(sequence=0, y=value))
+                time.sleep(0.2)
+
+        threading.Thread(target=worker, daemon=True).start()
+
+    run = run_graph(
+        'constant_speed',
+        domain_id=ros_domain,
+        env=ros_env,
+        output_root=tmp_path,
+        on_started=inject,
+        overrides={'duration': 8.0, 'lockstep': False},
+    )
+    assert run.result.ok, run.result.failures
+    commands = run.of('aileron_command')
+    assert commands and all(
+        math.isfinite(c.commanded) and math.isfinite(c.applied) for c in commands
+    )
+    rejected = max(s.rejected_samples for s in run.of('str_state'))
+    assert rejected >= 3, f'the STR reported {rejected} rejected samples'
+    _assert_stable(run, 'after NaN injection')
+
+
+@pytest.mark.timeout(120)
+@pytest.mark.parametrize('loss_action', ['hold', 'zero'])
+def test_str_killed_mid_run_is_detected(
+    loss_action: str, ros_domain: int, ros_env: dict, tmp_path: Path
+) -> None:
+    killed_at: list[float] = []
+
+    def kill(nodes: dict[str, NodeProcess], node: Node) -> None:
+        def worker() -> None:
+            time.sleep(4.0)
+            os.kill(nodes['str'].process.pid, signal.SIGKILL)
+            killed_at.append(time.monotonic())
+
+        threading.Thread(target=worker, daemon=True).start()
+
+    run = run_graph(
+        'constant_speed',
+        domain_id=ros_domain,
+        env=ros_env,
+        output_root=tmp_path,
+        on_started=kill,
+        overrides={
+            'duration': 8.0,
+            'lockstep': False,
+            'plant.loss_action': loss_action,
+            'plant.loss_after_samples': 10,
+        },
+    )
+    assert killed_at, 'the STR was not killed'
+    assert not run.result.ok and any(f.startswith('str:') for f in run.result.failures)
+    assert run.result.exit_codes['plant'] == 0 and run.result.exit_codes['supervisor'] == 0
+    statuses = sorted(run.of('plant_status'), key=lambda s: s.sample_index)
+    last = statuses[-1]
+    assert last.holding_command and last.deadline_misses > 100, last
+    assert last.loss_action == loss_action
+    last_command = sorted(run.of('aileron_command'), key=lambda c: c.sample_sequence)[-1]
+    expected = 0.0 if loss_action == 'zero' else last_command.applied
+    assert last.applied_command == pytest.approx(expected, abs=1e-12)
+    lost = [
+        e for e in run.of('supervisor_events') if e.action == SupervisorEvent.ACTION_CONTROLLER_LOST
+    ]
+    assert len(lost) == 1, 'the supervisor did not report the lost controller'
+    assert len(_y(run)) >= 700, 'the plant stopped sampling'
+
+
+@pytest.mark.timeout(120)
+def test_lockstep_is_deterministic_and_faster_than_real_time(
+    ros_domain: int, ros_env: dict, tmp_path: Path
+) -> None:
+    overrides = {'duration': 20.0, 'seed': 5}
+    first = run_graph(
+        'stores_release',
+        domain_id=ros_domain,
+        env=ros_env,
+        output_root=tmp_path,
+        overrides=overrides,
+    )
+    second = run_graph(
+        'stores_release',
+        domain_id=ros_domain,
+        env=ros_env,
+        output_root=tmp_path,
+        overrides=overrides,
+    )
+    assert first.result.ok and second.result.ok
+    u1, u2 = _applied(first), _applied(second)
+    assert len(u1) == len(u2) == 2001
+    assert np.array_equal(u1, u2), f'first difference at {np.argmax(u1 != u2)}'
+    assert np.array_equal(_y(first), _y(second))
+    assert first.result.wall_time < 20.0, f'{first.result.wall_time:.1f} s for 20 s simulated'
