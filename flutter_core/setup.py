@@ -17,7 +17,6 @@ setup(
     description='ROS-free core of flutter-str: flutter models, GMV design, the self-tuning regulator and plant simulation (numpy/scipy only).',
     license='Apache-2.0',
     entry_points={
-        'console_scripts': [
-        ],
+        'console_scripts': [],
     },
 )

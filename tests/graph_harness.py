@@ -44,6 +44,8 @@ if TYPE_CHECKING:
 
 __all__ = ['GraphRun', 'run_graph']
 
+OBSERVER_DEPTH = 10000
+
 _WATCHED = (
     (MODAL_SENSOR, ModalSensorSample),
     (AILERON_COMMAND, AileronCommand),
@@ -99,7 +101,10 @@ def run_graph(
             with lock:
                 messages[name].append(msg)
 
-        node.create_subscription(msg_type, spec.name, keep, qos_for(spec))
+        # A deep queue: the observer is not a lockstep gate and must not drop under load.
+        qos = qos_for(spec)
+        qos.depth = OBSERVER_DEPTH
+        node.create_subscription(msg_type, spec.name, keep, qos)
     stop = threading.Event()
 
     def spin() -> None:

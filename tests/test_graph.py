@@ -34,7 +34,11 @@ ACTUATOR_LIMIT = 0.1
 
 
 def _y(run: GraphRun) -> np.ndarray:
-    samples = sorted(run.of('modal_sensor'), key=lambda m: m.sequence)
+    # Only the plant's samples (a test may inject its own, without the plant's frame_id).
+    samples = sorted(
+        (m for m in run.of('modal_sensor') if m.header.frame_id == 'flutter_mode'),
+        key=lambda m: m.sequence,
+    )
     return np.array([m.y for m in samples])
 
 

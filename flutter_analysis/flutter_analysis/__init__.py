@@ -8,16 +8,13 @@ stream (:func:`redrive`). See ``docs/analysis.md``.
 
 from __future__ import annotations
 
-from typing import Any
-
 from .bagdata import Event, RunData, SequenceGap, load_run
 from .errors import AnalysisError, RedriveMismatchError
 from .figures import FigureFile, make_figures, plot_fig1_vs_fig2
 from .metrics import Metrics, compute_metrics, known_parameter_optimum
+from .redrive import RedriveResult, SignalDiff, check_reproduces, redrive
 from .report import AnalysisResult, analyze, write_report
 from .runfolder import RunPaths, locate_run
-
-_LAZY = {'RedriveResult', 'SignalDiff', 'check_reproduces', 'redrive'}
 
 __all__ = [
     'AnalysisError',
@@ -42,13 +39,3 @@ __all__ = [
     'redrive',
     'write_report',
 ]
-
-
-def __getattr__(name: str) -> Any:
-    """Import the re-drive names on first use (keeps ``python -m flutter_analysis.redrive``
-    free of the "found in sys.modules" warning)."""
-    if name in _LAZY:
-        from . import redrive as module  # noqa: PLC0415
-
-        return getattr(module, name)
-    raise AttributeError(f'module {__name__!r} has no attribute {name!r}')

@@ -182,13 +182,18 @@ def _columns(store: Typestore, typename: str, raws: list[bytes]) -> dict[str, ND
     if cols is not None:
         return cols
     # Fallback: message-by-message deserialisation (variable layouts).
-    msgs = [store.deserialize_cdr(r, typename) for r in raws]
     out: dict[str, list[Any]] = defaultdict(list)
-    for msg in msgs:
-        for name in getattr(msg, '__dataclass_fields__', {}):
-            value = getattr(msg, name)
+
+    def flatten(obj: Any, prefix: str) -> None:
+        for name in getattr(obj, '__dataclass_fields__', {}):
+            value = getattr(obj, name)
             if isinstance(value, (int, float, bool, np.ndarray, np.generic)):
-                out[name].append(value)
+                out[f'{prefix}{name}'].append(value)
+            elif hasattr(value, '__dataclass_fields__'):
+                flatten(value, f'{prefix}{name}.')
+
+    for raw in raws:
+        flatten(store.deserialize_cdr(raw, typename), '')
     return {k: np.array(v) for k, v in out.items()}
 
 
@@ -213,7 +218,10 @@ def _read(
                 t: [bag_store.deserialize_cdr(r, t) for r in raws[t]] for t in (RELEASE, SUPERVISOR)
             }
     except (AnyReaderError, ReaderError, SerdeError, OSError, ValueError, KeyError) as error:
-        raise AnalysisError(f'cannot read bag {bag_dir}: {error}') from error
+        hint = ''
+        if not (bag_dir / 'metadata.yaml').is_file():
+            hint = ' (no metadata.yaml: if the recorder was killed, run bag_recover first)'
+        raise AnalysisError(f'cannot read bag {bag_dir}: {error}{hint}') from error
     return columns, events, len(raws[SENSOR])
 
 
@@ -409,9 +417,9 @@ def load_run(path: Path | str, *, store: Typestore | None = None) -> RunData:
 
 def _sensor_dt(sensor: dict[str, NDArray[Any]], seq: NDArray[np.int64]) -> float:
     """Sample time from the sensor stamps when no flight condition was recorded."""
-    stamp = sensor['header.stamp.sec'] + 1e-9 * sensor['header.stamp.nanosec']
-    if seq.size < 2:
+    if seq.size < 2 or 'header.stamp.sec' not in sensor:
         return _DEFAULT_DT
+    stamp = sensor['header.stamp.sec'] + 1e-9 * sensor['header.stamp.nanosec']
     dseq = np.diff(seq)
     ok = dseq > 0
     if not np.any(ok):

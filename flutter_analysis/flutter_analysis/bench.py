@@ -10,6 +10,7 @@ run; every topic of the graph, rosbag2 v9 MCAP with the project's schemas), then
 from __future__ import annotations
 
 import argparse
+import os
 import statistics
 import tempfile
 import time
@@ -42,19 +43,23 @@ def main(argv: list[str] | None = None) -> int:
             f'synthesised {args.samples} samples ({args.samples * sim.dt:g} s, all topics, '
             f'{size / 1e6:.1f} MB) in {time.perf_counter() - t0:.1f} s'
         )
-        times, loads = [], []
+        times, loads, cpu = [], [], []
         for _ in range(args.runs):
-            t1 = time.perf_counter()
+            c1, t1 = time.process_time(), time.perf_counter()
             data = load_run(folder)
             t2 = time.perf_counter()
             compute_metrics(data)
             t3 = time.perf_counter()
             times.append(t3 - t1)
             loads.append(t2 - t1)
+            cpu.append(time.process_time() - c1)
         p = np.percentile(times, [50, 90, 100])
+        load1 = os.getloadavg()[0]
+        print(f'machine: {os.cpu_count()} CPUs, load average {load1:.1f} (wall times grow with it)')
         print(
             f'analysis (load + metrics) over {args.runs} runs: median {p[0]:.3f} s, '
-            f'p90 {p[1]:.3f} s, max {p[2]:.3f} s (load median {statistics.median(loads):.3f} s)'
+            f'p90 {p[1]:.3f} s, max {p[2]:.3f} s (bag loading: median '
+            f'{statistics.median(loads):.3f} s; CPU time median {statistics.median(cpu):.3f} s)'
         )
         if args.figures:
             t4 = time.perf_counter()

@@ -256,25 +256,37 @@ def known_parameter_optimum(
     keys = np.column_stack((a, b, gust, sensor))
     n = keys.shape[0]
     out = np.full((3, n), math.nan)
-    finite = np.all(np.isfinite(keys), axis=1)
-    if not np.any(finite):
+    if n == 0:
         return OptimumTable(out[0], out[1], out[2])
-    uniq, inverse = np.unique(keys[finite], axis=0, return_inverse=True)
-    values = np.full((uniq.shape[0], 3), math.nan)
-    for k, (a1, a2, b0, b1, v, w) in enumerate(uniq):
-        ratio = b0 / b0_bar
-        if ratio <= 0.0:
-            continue
-        try:
-            model = ArmaxModel(a1=a1, a2=a2, b0=b0, b1=b1, dt=dt)
-            inno = innovation_model(model, NoiseIntensities(gust=v, sensor=w))
-            design = GmvDesign.from_model(inno.model, lambda_prime * math.sqrt(ratio))
-            stats = design.statistics(inno.xi)
-        except FlutterCoreError:
-            continue
-        values[k] = (stats.cost, stats.output_variance, stats.control_variance)
-    out[:, finite] = values[inverse.ravel()].T
+    # The rows are forward-filled: solve once per run of equal rows (and once per value).
+    k1, k0 = keys[1:], keys[:-1]
+    same = (k1 == k0) | (np.isnan(k1) & np.isnan(k0))
+    starts = np.concatenate(([0], np.flatnonzero(~np.all(same, axis=1)) + 1))
+    stops = np.concatenate((starts[1:], [n]))
+    cache: dict[tuple[float, ...], tuple[float, float, float]] = {}
+    for i0, i1 in zip(starts.tolist(), stops.tolist(), strict=True):
+        key = tuple(float(v) for v in keys[i0])
+        if key not in cache:
+            cache[key] = _optimum(key, lambda_prime=lambda_prime, b0_bar=b0_bar, dt=dt)
+        out[:, i0:i1] = np.array(cache[key])[:, None]
     return OptimumTable(out[0], out[1], out[2])
+
+
+def _optimum(
+    key: tuple[float, ...], *, lambda_prime: float, b0_bar: float, dt: float
+) -> tuple[float, float, float]:
+    nan = (math.nan, math.nan, math.nan)
+    a1, a2, b0, b1, v, w = key
+    if not all(math.isfinite(x) for x in key) or b0 / b0_bar <= 0.0:
+        return nan
+    try:
+        model = ArmaxModel(a1=a1, a2=a2, b0=b0, b1=b1, dt=dt)
+        inno = innovation_model(model, NoiseIntensities(gust=v, sensor=w))
+        design = GmvDesign.from_model(inno.model, lambda_prime * math.sqrt(b0 / b0_bar))
+        stats = design.statistics(inno.xi)
+    except FlutterCoreError:
+        return nan
+    return (stats.cost, stats.output_variance, stats.control_variance)
 
 
 def _rms(x: NDArray[np.float64]) -> float:

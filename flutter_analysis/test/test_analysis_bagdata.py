@@ -9,8 +9,10 @@ import numpy as np
 import pytest
 from flutter_analysis.bagdata import load_run, release_restarts
 from flutter_analysis.errors import AnalysisError
-from flutter_analysis.synth import write_run
+from flutter_analysis.synth import simulate, write_run
 from rosbags.rosbag2 import StoragePlugin, Writer
+
+from flutter_core.flight import ramp_speed_ratio
 
 
 def test_arrays_match_the_simulation(adaptive_run) -> None:
@@ -104,12 +106,17 @@ def test_empty_bag(tmp_path: Path, store) -> None:
 
 def test_speed_ramp_is_forward_filled(tmp_path: Path, store) -> None:
     """FlightCondition comes at 1 Hz and on every 0.01 change: the fill lags by < 0.01."""
-    from flutter_analysis.synth import simulate
-
-    from flutter_core.flight import ramp_speed_ratio
 
     sim = simulate(steps=800, speed_ratio=lambda t: ramp_speed_ratio(t, duration=4.0))
     data = load_run(write_run(tmp_path / 'ramp', sim, store=store))
     assert np.max(np.abs(data.speed_ratio - sim.speed_ratio)) < 0.01
     assert data.speed_ratio[0] == pytest.approx(0.9) and data.speed_ratio[-1] == pytest.approx(1.3)
     assert np.all(np.diff(data.speed_ratio) >= 0)
+
+
+def test_bag_without_metadata_suggests_recovery(adaptive_run, tmp_path: Path) -> None:
+    bag = tmp_path / 'run' / 'bag'
+    shutil.copytree(adaptive_run.folder / 'bag', bag)
+    (bag / 'metadata.yaml').unlink()
+    with pytest.raises(AnalysisError, match='bag_recover'):
+        load_run(bag.parent)

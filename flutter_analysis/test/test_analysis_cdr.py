@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 from flutter_analysis._cdr import decode_columns
+from flutter_analysis.bagdata import _columns
 
 
 def _state(store, i: int, frame: str = 'aileron'):
@@ -50,3 +51,13 @@ def test_variable_layout_falls_back(store) -> None:
     ]
     assert decode_columns(store, typ, raws) is None
     assert decode_columns(store, typ, []) is None
+
+
+def test_fallback_flattens_nested_fields(store) -> None:
+    typ = 'flutter_msgs/msg/StrState'
+    raws = [
+        bytes(store.serialize_cdr(_state(store, i, frame='a' * (i % 5)), typ)) for i in range(10)
+    ]
+    cols = _columns(store, typ, raws)
+    np.testing.assert_array_equal(cols['header.stamp.sec'], np.arange(10))
+    assert cols['theta'].shape == (10, 4)

@@ -9,6 +9,7 @@ import sys
 from pathlib import Path
 
 from flutter_analysis.cli import main
+from flutter_analysis.synth import write_run
 
 
 def _copy(run, tmp_path: Path) -> Path:
@@ -61,3 +62,29 @@ def test_import_is_ros_free() -> None:
         cwd=Path(__file__).parent,
     )
     assert result.returncode == 0, result.stdout + result.stderr
+
+
+def test_compare_fixed_and_adaptive(fixed_run, str_run, tmp_path: Path, capsys) -> None:
+    folder = _copy(str_run, tmp_path)
+    assert main([str(folder), '--no-figures', '--compare', str(fixed_run.folder)]) == 0
+    assert (folder / 'report' / 'fig1_vs_fig2.png').stat().st_size > 20_000
+    assert main([str(folder), '--no-figures', '--compare', str(folder)]) == 2
+    assert 'one run without and one run with adaptive' in capsys.readouterr().err
+
+
+def test_partial_bags(adaptive_run, tmp_path: Path, store, capsys) -> None:
+    """Only some topics recorded: the analysis still runs and says what it could."""
+    sensor_only = write_run(
+        tmp_path / 'sensor_only', adaptive_run.sim, store=store, topics=('/flutter/modal_sensor',)
+    )
+    assert main([str(sensor_only)]) == 0
+    assert (sensor_only / 'report' / 'fig4_open_loop.png').is_file()
+    no_condition = write_run(
+        tmp_path / 'no_condition',
+        adaptive_run.sim,
+        store=store,
+        topics=('/flutter/modal_sensor', '/flutter/aileron_command'),
+    )
+    assert main([str(no_condition)]) == 0
+    out = capsys.readouterr().out
+    assert '| adaptive |' in out

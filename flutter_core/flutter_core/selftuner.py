@@ -246,7 +246,13 @@ def self_tuned_theta(plant: ArmaxModel, config: StrConfig) -> tuple[float, float
 
 
 class StrStep(NamedTuple):
-    """Result of one :meth:`SelfTuningRegulator.step`."""
+    """Result of one :meth:`SelfTuningRegulator.step`.
+
+    ``theta`` is the vector the control law used at this step (``theta~_0`` in ``FIXED_GAIN``,
+    the current estimate otherwise); ``prediction_error`` is the estimator's a-priori error
+    ``phi~_t - x~_{t-1}' theta_hat``; ``beta``, ``p_trace`` and ``p_diagonal`` describe the
+    estimator after this step; ``adapting`` tells whether an RLS update was made.
+    """
 
     index: int
     u_commanded: float
@@ -310,6 +316,7 @@ class SelfTuningRegulator:
         self._u = [0.0, 0.0, 0.0]  # applied u_{t-1}, u_{t-2}, u_{t-3}
         self._index = 0
         self._release_step: int | None = None
+        self._theta0 = config.initial_theta
 
     # -- properties -------------------------------------------------------------------------
     @property
@@ -369,7 +376,12 @@ class SelfTuningRegulator:
 
     # -- commands ---------------------------------------------------------------------------
     def set_mode(self, mode: ControllerMode) -> None:
-        """Switch mode; estimate, covariance and history are kept (bumpless)."""
+        """Switch mode; estimate, covariance and history are kept (bumpless).
+
+        ``FIXED_GAIN`` always applies the nominal ``theta~_0`` law (the paper's constant-gain
+        case); ``ADAPTIVE`` resumes from the current estimate, which ``FIXED_GAIN`` and
+        ``OPEN_LOOP`` leave untouched.
+        """
         self._mode = ControllerMode(mode)
 
     def start_stores_release(self) -> None:
@@ -409,6 +421,7 @@ class SelfTuningRegulator:
             4, forgetting_factor=config.beta, p0=p, theta0=theta, trace_limit=config.trace_limit
         )
         self._config, self._rls = config, rls
+        self._theta0 = config.initial_theta
 
     def step(self, y: float) -> StrStep:
         """Process ``y_t`` and return ``u_t`` (see the module docstring).
@@ -434,7 +447,11 @@ class SelfTuningRegulator:
             error = self._rls.update(x_prev, phi)
         else:
             error = phi - self._rls.predict(x_prev)
-        th0, th1, th2, th3 = self._rls.theta.tolist()
+        if self._mode is ControllerMode.FIXED_GAIN:
+            # The constant-gain law of the nominal design; the estimate is kept for ADAPTIVE.
+            th0, th1, th2, th3 = self._theta0
+        else:
+            th0, th1, th2, th3 = self._rls.theta.tolist()
         if self._mode is ControllerMode.OPEN_LOOP:
             u_cmd = 0.0
         else:

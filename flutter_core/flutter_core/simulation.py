@@ -15,7 +15,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable, Iterable
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from enum import Enum
 from typing import NamedTuple, Protocol
 
@@ -59,7 +59,7 @@ class ScheduledEvent(NamedTuple):
     action: Callable[[SelfTuningRegulator, ReducedOrderPlant], None]
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)  # array fields: compare element-wise yourself
 class ClosedLoopResult:
     """Recorded closed-loop run; arrays are indexed by sample ``t`` (NaN after divergence).
 
@@ -254,7 +254,6 @@ class Scenario:
     condition_schedule: Callable[[float], FlightCondition] | None
     adapt_from: float
     release_at: float | None = None
-    notes: str = field(default="")
 
 
 def _ramp_schedule(t: float) -> FlightCondition:

@@ -14,7 +14,13 @@ from collections.abc import Sequence
 import numpy as np
 
 from .errors import FlutterCoreError
-from .flight import FlightCondition, ParameterVariation, reduced_model_at
+from .flight import (
+    FlightCondition,
+    ParameterVariation,
+    StoresConfiguration,
+    modal_parameters_at,
+    reduced_model_at,
+)
 from .gmv import (
     GmvDesign,
     closed_loop_poles_vs_lambda,
@@ -27,6 +33,7 @@ from .models import (
     DEFAULT_NOISE,
     NOMINAL_DESIGN_MODEL,
     ContinuousFlutterModel,
+    NoiseIntensities,
     approximate_innovation_variance,
     discrete_intensities,
     innovation_model,
@@ -54,10 +61,13 @@ from .simulation import (
 
 __all__ = [
     "case_table",
+    "flight_map_table",
     "main",
     "p0_table",
+    "p_trace_table",
     "paper_table",
     "release_table",
+    "self_tuning_table",
     "variation_table",
     "windup_table",
 ]
@@ -212,7 +222,7 @@ def paper_table() -> str:
                 "λ range with a stable loop",
                 "0.1 ≤ λ ≤ 10 'reasonable'",
                 "—",
-                f"{stable.min():.3g} … {stable.max():.4g} (λ = 10: |z|max = {rad10:.4f})",
+                f"{stable.min():.3g} … {stable.max():.4g} (λ = 10: \\|z\\|max = {rad10:.4f})",
                 "—",
             ]
         )
@@ -260,6 +270,20 @@ def paper_table() -> str:
             ]
         )
     )
+    for gust, sensor in ((1.0, 1.0), (1.0, 1e-3)):
+        big = innovation_model(m, NoiseIntensities(gust=gust, sensor=sensor))
+        u_big = math.sqrt(GmvDesign.from_model(big.model, abs(m.b0)).control_variance(big.xi))
+        lines.append(
+            _row(
+                [
+                    f"u_rms with λ = 1, V = {gust:g} (≡ 6 ft/s rms gust), W = {sensor:g}",
+                    "—",
+                    "—",
+                    f"{u_big:.3g} rad (Ξ = {big.xi:.4g}, c1 = {big.model.c1:.4f})",
+                    "—",
+                ]
+            )
+        )
     mult3, div3 = rls_operation_count(3)
     mult4, div4 = rls_operation_count(4)
     lines.append(
@@ -334,7 +358,7 @@ def p0_table(seeds: Sequence[int] = range(10)) -> str:
                 "transient",
                 "mean E{φ²}/Ξ, first 5 s",
                 "‖θ−θ*‖/‖θ*‖ at 5 s",
-                "peak |u| (rad)",
+                "peak \\|u\\| (rad)",
                 "% saturated",
             ]
         ),
@@ -381,7 +405,7 @@ def case_table(seeds: Sequence[int] = range(10)) -> str:
                 "rms y (g)",
                 "rms u (rad)",
                 "% saturated",
-                "max |u|",
+                "max \\|u\\|",
                 "E{φ²}/Ξ last 10 s",
             ]
         ),
@@ -504,6 +528,12 @@ def variation_table(seeds: Sequence[int] = range(2)) -> str:
             fixed = _first_failure(case, d, ControllerMode.FIXED_GAIN, levels, seeds)
             adaptive = _first_failure(case, d, ControllerMode.ADAPTIVE, levels, seeds)
             lines.append(_row([name, str(case.value), *fixed, *adaptive]))
+    corners_ok = not any(_fixed_gain_fails(case, var) for case in PaperCase for var in _CORNERS)
+    lines.append("")
+    lines.append(
+        "Fixed-gain linear loop stable at all 8 corners of the ±30 % cube, at every condition "
+        f"of all three cases (analytic): {corners_ok}"
+    )
     return "\n".join(lines)
 
 
@@ -515,7 +545,7 @@ def windup_table(seeds: Sequence[int] = range(5), quiet_steps: int = 3000) -> st
                 "trace_limit",
                 "trace P after the quiet phase",
                 "E{φ²}/Ξ, first 5 s after",
-                "peak |u| (rad)",
+                "peak \\|u\\| (rad)",
                 "% saturated",
                 "diverged / RLS breakdown runs",
             ]
@@ -567,7 +597,7 @@ def release_table(seeds: Sequence[int] = range(10)) -> str:
                 "β schedule",
                 "E{φ²}/Ξ, 10-15 s",
                 "E{φ²}/Ξ, 15-40 s",
-                "peak |u| 10-15 s",
+                "peak \\|u\\| 10-15 s",
                 "% saturated 10-15 s",
                 "diverged runs",
             ]
@@ -621,13 +651,127 @@ def _run_release_without_schedule(cfg: StrConfig, seed: int) -> ClosedLoopResult
     )
 
 
+def flight_map_table() -> str:
+    """The flight-condition map at a few speeds (Markdown)."""
+    lines = [
+        _row(
+            ["V/Vf", "stores", "ω_n (rad/s)", "ζ", "b0", "a1", "a2", "\\|z\\| poles", "open loop"]
+        ),
+        _row(["---"] * 9),
+    ]
+    for stores in StoresConfiguration:
+        for r in (0.8, 0.9, 0.95, 1.0, 1.1, 1.2, 1.3):
+            cond = FlightCondition(r, stores)
+            mp = modal_parameters_at(cond)
+            m = reduced_model_at(cond)
+            lines.append(
+                _row(
+                    [
+                        f"{r:.2f}",
+                        stores.value,
+                        f"{mp.natural_frequency:.3f}",
+                        f"{mp.damping_ratio:+.4f}",
+                        f"{m.b0:.4f}",
+                        f"{m.a1:.4f}",
+                        f"{m.a2:.4f}",
+                        f"{abs(m.poles[0]):.4f}",
+                        "stable"
+                        if m.is_stable
+                        else ("marginal" if abs(abs(m.poles[0]) - 1.0) < 1e-9 else "unstable"),
+                    ]
+                )
+            )
+    return "\n".join(lines)
+
+
+def self_tuning_table(seeds: Sequence[int] = range(20)) -> str:
+    """Self-tuning property with C = 1 (no gust): cost of the last 10 s of 60 s runs."""
+    noise = NoiseIntensities(gust=0.0, sensor=DEFAULT_NOISE.sensor)
+    xi = discrete_intensities(noise, NOMINAL_DESIGN_MODEL.dt)[1]
+    cfg = StrConfig(noise=noise)
+    cond = FlightCondition(1.3)
+    lines = [
+        _row(
+            [
+                "true plant variation (ω_n, ζ, b0)",
+                "STR E{φ²}/Ξ (mean of 20 seeds)",
+                "known-parameter GMV E{φ²}/Ξ",
+                "ratio",
+                "fixed nominal gains E{φ²}/Ξ (exact)",
+            ]
+        ),
+        _row(["---"] * 5),
+    ]
+    for var in (
+        ParameterVariation(),
+        ParameterVariation(0.2, 0.2, -0.2),
+        ParameterVariation(0.3, 0.3, 0.3),
+        ParameterVariation(-0.3, 0.3, 0.3),
+    ):
+        true = reduced_model_at(cond, variation=var)
+        known = StrConfig(noise=noise, theta0=self_tuned_theta(true, cfg))
+        fixed = closed_loop_statistics(
+            true, theta=cfg.initial_theta, g0_bar=cfg.g0_bar, xi=xi, q0=cfg.q0_bar
+        )
+        costs: dict[str, list[float]] = {"str": [], "known": []}
+        for seed in seeds:
+            for key, c, mode in (
+                ("str", cfg, ControllerMode.ADAPTIVE),
+                ("known", known, ControllerMode.FIXED_GAIN),
+            ):
+                plant = ReducedOrderPlant(condition=cond, noise=noise, seed=seed, variation=var)
+                res = simulate_closed_loop(
+                    plant=plant, controller=SelfTuningRegulator(c, mode=mode), steps=6000
+                )
+                costs[key].append(res.cost(50.0, 60.0) / xi)
+        a, b = float(np.mean(costs["str"])), float(np.mean(costs["known"]))
+        lines.append(
+            _row(
+                [
+                    "({:+.1f}, {:+.1f}, {:+.1f})".format(*var),
+                    f"{a:.4f}",
+                    f"{b:.4f}",
+                    f"{a / b:.4f}",
+                    f"{fixed.cost / xi:.4f}",
+                ]
+            )
+        )
+    return "\n".join(lines)
+
+
+def p_trace_table(seeds: Sequence[int] = range(5)) -> str:
+    """Size of the RLS covariance in operation vs the two analytic P0 (Markdown)."""
+    lines = [
+        _row(["P0", "trace P0", "case", "median trace P, last 10 s", "max trace P, whole run"]),
+        _row(["---"] * 5),
+    ]
+    for choice in (P0Choice.APPENDIX, P0Choice.STEADY_STATE):
+        cfg = StrConfig(p0_choice=choice)
+        trace0 = float(np.trace(initial_covariance(cfg)))
+        for case in PaperCase:
+            runs = [run_scenario(case, config=cfg, seed=s) for s in seeds]
+            end = scenario(case).duration
+            med = np.median(np.concatenate([r.p_trace[r.t >= end - 10.0] for r in runs]))
+            peak = max(float(np.nanmax(r.p_trace)) for r in runs)
+            lines.append(
+                _row([choice.name, f"{trace0:.3g}", str(case.value), f"{med:.3g}", f"{peak:.3g}"])
+            )
+    return "\n".join(lines)
+
+
 def main() -> None:
     """Print all tables as Markdown."""
     t0 = time.perf_counter()
     print("## Paper numbers (Section II)\n")
     print(paper_table())
+    print("\n## Flight-condition map\n")
+    print(flight_map_table())
+    print("\n## Self-tuning property, C = 1 (20 seeds)\n")
+    print(self_tuning_table())
     print("\n## P0 choice: transients after adaptation starts (10 seeds)\n")
     print(p0_table())
+    print("\n## Size of P in operation (5 seeds, nominal plant)\n")
+    print(p_trace_table())
     print("\n## Open loop / fixed gain / adaptive on the three cases (10 seeds)\n")
     print(case_table())
     print("\n## Parameter variation at which the fixed-gain loop first fails\n")

@@ -24,3 +24,9 @@ def _importable() -> bool:
 if not _importable():
     sys.modules.pop("flutter_core", None)
     sys.path.insert(0, _ROOT)
+
+# No example database: keep test runs from writing a .hypothesis directory into the cwd.
+from hypothesis import settings  # noqa: E402
+
+settings.register_profile("flutter_core", database=None)
+settings.load_profile("flutter_core")

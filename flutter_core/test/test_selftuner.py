@@ -83,6 +83,22 @@ def test_fixed_gain_equals_gmv_law_and_open_loop_is_zero() -> None:
     assert reg.step(0.5).u_applied == 0.0
 
 
+def test_fixed_gain_after_adaptation_uses_nominal_law_and_keeps_estimate() -> None:
+    cfg = StrConfig(actuator_limit=1e6)
+    reg = SelfTuningRegulator(cfg, mode=ControllerMode.ADAPTIVE)
+    rng = np.random.default_rng(8)
+    for _ in range(300):
+        reg.step(float(0.005 * rng.standard_normal()))
+    adapted = reg.theta
+    assert adapted != pytest.approx(cfg.initial_theta)
+    reg.set_mode(ControllerMode.FIXED_GAIN)
+    (y1, _), (u1, u2, _) = reg.state.y_history, reg.state.u_history
+    step = reg.step(0.003)
+    assert step.theta == cfg.initial_theta
+    assert step.u_applied == pytest.approx(cfg.design.control_law(0.003, y1, u1, u2), rel=1e-12)
+    assert reg.theta == adapted  # estimate untouched, ADAPTIVE resumes from it
+
+
 def test_non_finite_measurement_rejected_without_state_change() -> None:
     reg = SelfTuningRegulator(StrConfig(), mode=ControllerMode.ADAPTIVE)
     for y in (0.01, -0.02, 0.03, 0.01, 0.0):
@@ -195,9 +211,8 @@ def test_p0_regressor_covariance_matches_simulation() -> None:
     x = np.column_stack([y[2:], y[1:-1], g0 * u[1:-1], g0 * u[:-2]])
     r_sim = x.T @ x / x.shape[0]
     app = initial_covariance(cfg, P0Choice.APPENDIX)
-    r_exact = app * np.trace(app) ** 0 / (1 - cfg.beta)  # (1-beta) R / tr(R)^2 -> R up to scale
-    r_exact = r_exact / np.trace(r_exact) * 1.0
-    assert r_sim / np.trace(r_sim) == pytest.approx(r_exact, abs=0.01)
+    # (A.1) is proportional to R, so its normalised shape must match R_sim / tr(R_sim).
+    assert r_sim / np.trace(r_sim) == pytest.approx(app / np.trace(app), abs=0.01)
     ss = initial_covariance(cfg, P0Choice.STEADY_STATE)
     r_from_ss = (1 - cfg.beta) * np.linalg.inv(ss)
     assert np.diag(r_sim) == pytest.approx(np.diag(r_from_ss), rel=0.05)

@@ -19,15 +19,19 @@ __all__ = ['EXECUTORS', 'run_node']
 EXECUTORS = ('single_threaded', 'events')
 
 
-def _make_executor() -> Executor:
-    """The executor named by ``FLUTTER_EXECUTOR`` (default: single_threaded)."""
+def _make_executor(node: Node) -> Executor:
+    """The executor named by ``FLUTTER_EXECUTOR`` (default: single_threaded).
+
+    rclpy 7.1's EventsExecutor never fired a timer in our measurements, so a node with timers
+    keeps the single-threaded executor whatever is asked.
+    """
     name = os.environ.get('FLUTTER_EXECUTOR', 'single_threaded')
-    if name == 'events':
+    if name not in EXECUTORS:
+        raise ValueError(f'FLUTTER_EXECUTOR must be one of {", ".join(EXECUTORS)}, not {name!r}')
+    if name == 'events' and not list(node.timers):
         from rclpy.experimental import EventsExecutor  # noqa: PLC0415
 
         return EventsExecutor()
-    if name != 'single_threaded':
-        raise ValueError(f'FLUTTER_EXECUTOR must be one of {", ".join(EXECUTORS)}, not {name!r}')
     return SingleThreadedExecutor()
 
 
@@ -42,7 +46,7 @@ def run_node(factory: Callable[[], Node], args: Sequence[str] | None = None) -> 
     node = None
     try:
         node = factory()
-        executor = _make_executor()
+        executor = _make_executor(node)
         executor.add_node(node)
         executor.spin()
     except (KeyboardInterrupt, ExternalShutdownException):

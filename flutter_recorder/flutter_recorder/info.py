@@ -153,7 +153,7 @@ def format_info(info: BagInfo) -> str:
             f'End:               {_time(info.end_ns)}',
         ]
     lines.append(f'Messages:          {info.message_count}')
-    lines.append(f'Topic information: {"" if info.topics else "(none)"}')
+    lines.append('Topic information:' + ('' if info.topics else ' (none)'))
     width = max((len(t.name) for t in info.topics), default=0)
     type_width = max((len(t.msgtype) for t in info.topics), default=0)
     for topic in info.topics:

@@ -16,6 +16,7 @@ Parameters:
     compression (string): chunk compression, ``none`` | ``zstd`` | ``lz4``. Default none.
     metadata (string[]): ``key=value`` pairs stored as bag custom data (``user.<key>``).
     scenario_file (string): scenario file whose text is stored in the bag. Default none.
+    scenario_text (string): scenario text stored in the bag (wins over scenario_file).
     software_version (string): version of the software under test, stored in the bag.
 """
 
@@ -29,6 +30,7 @@ from typing import TYPE_CHECKING
 import rclpy
 import yaml
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
+from rclpy.clock import Clock, ClockType
 from rclpy.exceptions import ParameterUninitializedException
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
@@ -63,6 +65,7 @@ _PARAMETERS = (
     'compression',
     'metadata',
     'scenario_file',
+    'scenario_text',
     'software_version',
 )
 
@@ -156,6 +159,11 @@ class RecorderNode(Node):
             ParameterDescriptor(description='scenario file stored in the bag', **read_only),
         )
         self.declare_parameter(
+            'scenario_text',
+            '',
+            ParameterDescriptor(description='scenario text stored in the bag', **read_only),
+        )
+        self.declare_parameter(
             'software_version',
             '',
             ParameterDescriptor(description='version of the software under test', **read_only),
@@ -173,6 +181,7 @@ class RecorderNode(Node):
             parameters=self._parameter_values(),
             user=parse_key_values(self._str_array('metadata')),
             scenario_file=self._str('scenario_file'),
+            scenario_text=self._str('scenario_text'),
             software_version=self._str('software_version'),
         )
         # Everything that can fail on a bad type is resolved before the bag is created.
@@ -206,8 +215,11 @@ class RecorderNode(Node):
                 raw=True,
             )
         self._writer.flush()
+        # Steady clock: the flush must run on wall time even under use_sim_time.
         self._flush_timer = self.create_timer(
-            float(self.get_parameter('flush_period').value), self._flush
+            float(self.get_parameter('flush_period').value),
+            self._flush,
+            clock=Clock(clock_type=ClockType.STEADY_TIME),
         )
         self.get_logger().info(
             f'recording {len(selection)} topic(s) to {self._writer.path}: '
@@ -253,11 +265,13 @@ class RecorderNode(Node):
 
     # -- recording -----------------------------------------------------------------------
     def _make_callback(self, connection: Connection, *, is_sensor: bool) -> Callable[[bytes], None]:
-        writer, loss, clock = self._writer, self._loss, self.get_clock()
+        writer, loss = self._writer, self._loss
         topic = connection.topic
 
         def on_message(data: bytes) -> None:
-            stamp = clock.now().nanoseconds
+            # Receive time on the system clock, also under use_sim_time (as `ros2 bag
+            # record` by default): header stamps carry the sim time.
+            stamp = time.time_ns()
             try:
                 writer.write(connection, stamp, data)
             except BagWriteError as err:
@@ -314,9 +328,14 @@ class RecorderNode(Node):
         )
 
     def destroy_node(self) -> None:
-        """Finish the bag, then destroy the node."""
-        self.close()
-        super().destroy_node()
+        """Finish the bag, then destroy the node (also when finishing the bag failed)."""
+        try:
+            self.close()
+        except RecorderError as err:
+            self.get_logger().error(f'bag {self._writer.path} not finished cleanly: {err}')
+            raise
+        finally:
+            super().destroy_node()
 
 
 def _message_class(msgtype: str) -> type:
@@ -351,7 +370,11 @@ def main(args: list[str] | None = None) -> int:
         code = 1
     finally:
         if node is not None:
-            node.destroy_node()
+            try:
+                node.destroy_node()
+            except RecorderError as err:
+                print(f'recorder: error: {err}', file=sys.stderr)
+                code = 1
         rclpy.try_shutdown()
     return code
 

@@ -204,7 +204,8 @@ def _rebuild(original: Path, target: Path, result: RecoveryResult) -> None:
         except _READ_ERRORS as err:
             if good == 0 and not rebuilder.channels and not rebuilder.session:
                 writer.close()
-                msg = f'{original.name} is not a readable MCAP file: {err}'
+                reason = f'{type(err).__name__}: {err}'.rstrip(': ')
+                msg = f'{target.name} is not a readable MCAP file ({reason})'
                 raise RecoveryError(msg) from err
             if good == size:
                 result.stop_reason = 'no summary/footer: the recorder did not finish the file'

@@ -33,23 +33,24 @@ SESSION_RECORD = 'flutter_recorder.session'
 LOSS_RECORD = 'flutter_recorder.loss_report'
 LOSS_KEY = 'recorder.loss_report'
 
-_DISTRIBUTIONS = ('flutter_recorder', 'rosbags', 'mcap', 'numpy')
+#: Reported name -> installed distribution whose version is stored with the bag.
+_DISTRIBUTIONS = {
+    'flutter_recorder': 'flutter_recorder',
+    'rclpy': 'ros-jazzy-rclpy',
+    'rosbags': 'rosbags',
+    'mcap': 'mcap',
+    'numpy': 'numpy',
+}
 
 
 def software_versions() -> dict[str, str]:
     """Return the versions of the recorder and the libraries it depends on."""
     versions = {'python': platform.python_version()}
-    for dist in _DISTRIBUTIONS:
+    for name, dist in _DISTRIBUTIONS.items():
         try:
-            versions[dist] = version(dist)
+            versions[name] = version(dist)
         except PackageNotFoundError:
-            versions[dist] = 'not installed (running from source)'
-    try:
-        import rclpy  # noqa: PLC0415 (optional at import time of this module)
-
-        versions['rclpy'] = getattr(rclpy, '__version__', '') or version('ros-jazzy-rclpy')
-    except (ImportError, PackageNotFoundError):
-        versions['rclpy'] = 'unknown'
+            versions[name] = 'not installed (running from source)'
     return versions
 
 
@@ -79,6 +80,7 @@ def session_data(
     parameters: Mapping[str, Any],
     user: Mapping[str, str],
     scenario_file: str = '',
+    scenario_text: str = '',
     software_version: str = '',
 ) -> dict[str, str]:
     """Return the session metadata as string pairs.
@@ -87,6 +89,8 @@ def session_data(
         parameters: The recorder node's parameters.
         user: Free ``key=value`` metadata, stored under ``user.<key>``.
         scenario_file: Scenario file whose text is stored (``''``: none).
+        scenario_text: Scenario text given directly (the scenario runner passes it); it
+            takes precedence over the file's text.
         software_version: Version of the software under test (e.g. a git revision).
 
     Raises:
@@ -107,6 +111,8 @@ def session_data(
             msg = f'cannot read scenario file {scenario_file}: {err}'
             raise RecorderError(msg) from err
         data['scenario.file'] = path.name
+    if scenario_text:
+        data['scenario.text'] = scenario_text
     for key, value in user.items():
         data[f'user.{key}'] = value
     return data

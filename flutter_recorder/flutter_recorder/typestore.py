@@ -88,7 +88,10 @@ def msg_schema(store: Typestore, msgtype: str) -> MsgSchema:
 
     """
     if msgtype not in store.types:
-        msg = f'message type {msgtype!r} is not in the typestore'
+        msg = (
+            f'message type {msgtype!r} is not in the typestore (is its interface package '
+            'built, up to date and sourced?)'
+        )
         raise UnknownTypeError(msg)
     text, _ = store.generate_msgdef(msgtype, ros_version=2)
     return MsgSchema(msgtype, 'ros2msg', text, store.hash_rihs01(msgtype))

@@ -58,7 +58,7 @@ def _play(
         f'{SENSOR}:{MODAL_SENSOR.msg_type}',
         f'{COMMAND}:{AILERON_COMMAND.msg_type}',
     ]
-    expect = 2 * SAMPLES
+    expect = SAMPLES if '--topics' in options else 2 * SAMPLES
     if '--clock' in options:
         topics.append('/clock:rosgraph_msgs/msg/Clock')
         expect += 2 * SAMPLES
@@ -100,8 +100,9 @@ def test_play_recorded_timing_and_fast(tmp_path: Path, ros_env: dict[str, str]) 
     span = _span_s(timed['times'][SENSOR])
     assert span == pytest.approx(BAG_SPAN_S, abs=0.25), f'rate 1 span {span:.3f} s'
 
-    double, _ = _play(bag, ros_env, tmp_path, 'rate2', '--rate', '2')
+    double, _ = _play(bag, ros_env, tmp_path, 'rate2', '--rate', '2', '--topics', SENSOR)
     assert len(double['times'][SENSOR]) == SAMPLES
+    assert double['times'][COMMAND] == []  # not selected
     assert _span_s(double['times'][SENSOR]) == pytest.approx(BAG_SPAN_S / 2, abs=0.2)
 
     fast, out = _play(bag, ros_env, tmp_path, 'fast', '--fast', '--clock')

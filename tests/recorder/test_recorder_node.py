@@ -79,6 +79,7 @@ def test_records_selected_topic_and_counts_gap(context: Context, tmp_path: Path)
     assert seqs == sent
 
 
+@pytest.mark.timeout(30)
 def test_parameter_errors(context: Context, tmp_path: Path) -> None:
     with pytest.raises(UnknownTopicError, match='not a topic of the graph'):
         _recorder(context, tmp_path / 'a', topics=['no_such_topic'])

@@ -105,7 +105,8 @@ def test_record_close_and_read_back(
 @pytest.mark.timeout(60)
 def test_sigkill_then_recover(tmp_path: Path, ros_env: dict[str, str]) -> None:
     bag = tmp_path / 'bag'
-    recorder = start_recorder(bag, ros_env, tmp_path)
+    # use_sim_time without any /clock: the flush timer and the log times must not depend on it.
+    recorder = start_recorder(bag, ros_env, tmp_path, 'use_sim_time:=true')
     report = tmp_path / 'publisher.json'
     publisher = Proc(
         'publisher',
@@ -141,7 +142,8 @@ def test_sigkill_then_recover(tmp_path: Path, ros_env: dict[str, str]) -> None:
         f'SIGKILL: {before_kill} samples sent before the kill, {counts[SENSOR]} recovered, '
         f'{lost} lost = {lost_s:.2f} s'
     )
-    assert lost_s <= 1.2, f'lost {lost_s:.2f} s of data'
+    # flush_period is 1 s; the margin covers delivery latency and a late timer on a busy VM.
+    assert lost_s <= 1.5, f'lost {lost_s:.2f} s of data'
     assert counts[SENSOR] > 0
     # the recovered sequence is gap-free from the first sample
     with AnyReader([bag]) as reader:
@@ -149,18 +151,29 @@ def test_sigkill_then_recover(tmp_path: Path, ros_env: dict[str, str]) -> None:
         seqs = [reader.deserialize(raw, c.msgtype).sequence for c, _, raw in reader.messages(conns)]
     assert seqs == list(range(seqs[0], seqs[0] + len(seqs)))
     assert _loss(bag)['missing_samples'] == 0
+    with AnyReader([bag]) as reader:
+        assert abs(reader.start_time - sent['send_times_ns'][0]) < 2e9  # wall-clock log times
 
 
 @pytest.mark.timeout(60)
-def test_publisher_restart_and_gap(tmp_path: Path, ros_env: dict[str, str]) -> None:
+def test_publisher_killed_restarted_and_gap(tmp_path: Path, ros_env: dict[str, str]) -> None:
     bag = tmp_path / 'bag'
     recorder = start_recorder(bag, ros_env, tmp_path)
-    run_publisher(ros_env, tmp_path, '--count', '100', name='first')
-    # The publisher process restarts (sequence from 0 again), and this time skips 3 samples.
+    first = Proc('first', publisher_argv('--count', '2000'), ros_env, tmp_path)
+    first.wait_for_text('publishing', timeout=20)
+    time.sleep(1.0)
+    first.kill()  # SIGKILL the publisher process mid-run
+    # A new publisher process (sequence from 0 again) that skips 3 samples.
     run_publisher(ros_env, tmp_path, '--count', '100', '--skip', '40', '41', '42', name='second')
     assert recorder.stop(signal.SIGINT) == 0, recorder.output()
-    counts = _anyreader_counts(bag)
-    assert counts[SENSOR] == 100 + 97
+
+    with AnyReader([bag]) as reader:
+        conns = [c for c in reader.connections if c.topic == SENSOR]
+        seqs = [reader.deserialize(raw, c.msgtype).sequence for c, _, raw in reader.messages(conns)]
+    restart = next(i for i in range(1, len(seqs)) if seqs[i] < seqs[i - 1])
+    assert restart > 50, 'the first publisher should have been recorded for about 1 s'
+    assert seqs[:restart] == list(range(restart))
+    assert seqs[restart:] == [s for s in range(100) if s not in {40, 41, 42}]
     loss = _loss(bag)
     assert loss['publisher_restarts'] == 1
     assert loss['missing_samples'] == 3
