@@ -76,7 +76,7 @@ def run_graph(
     output_root: Path,
     overrides: dict[str, Any] | None = None,
     record: bool = False,
-    on_started: Callable[[dict[str, NodeProcess], Node], None] | None = None,
+    on_started: Callable[[dict[str, NodeProcess], Node, dict[str, list[Any]]], None] | None = None,
     wall_timeout: float = 120.0,
 ) -> GraphRun:
     """Run a scenario to the end while observing it; ``on_started`` may act on the graph."""
@@ -121,7 +121,7 @@ def run_graph(
             wall_timeout=wall_timeout,
             env=env,
             echo=True,
-            on_started=(lambda nodes: on_started(nodes, node)) if on_started else None,
+            on_started=(lambda nodes: on_started(nodes, node, messages)) if on_started else None,
         )
         time.sleep(0.2)
     finally:

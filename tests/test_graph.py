@@ -165,6 +165,15 @@ def test_ramp_switches_to_adaptive_at_flutter_speed(
     assert len(events) == 1 and events[0].mode == AileronCommand.MODE_ADAPTIVE
 
 
+def _wait_for_commands(seen: dict, count: int, timeout: float = 60.0) -> None:
+    """Block until the observer has seen ``count`` commands (the loop is running)."""
+    deadline = time.monotonic() + timeout
+    while len(seen.get('aileron_command', [])) < count:
+        if time.monotonic() > deadline:
+            return  # the test's own assertions report what is missing
+        time.sleep(0.02)
+
+
 def _set_parameter(node: Node, name: str, value: ParameterValue) -> tuple[bool, str]:
     client = node.create_client(SetParameters, '/flutter/str/set_parameters')
     assert client.wait_for_service(timeout_sec=10.0), 'STR parameter service not found'
@@ -186,9 +195,9 @@ def test_bad_parameter_is_rejected_and_node_keeps_running(
     outcomes: dict[str, tuple[bool, str]] = {}
     count_at_change: list[int] = []
 
-    def change(nodes: dict[str, NodeProcess], node: Node) -> None:
+    def change(nodes: dict[str, NodeProcess], node: Node, seen: dict) -> None:
         def worker() -> None:
-            time.sleep(3.0)
+            _wait_for_commands(seen, 200)
             double = ParameterType.PARAMETER_DOUBLE
             string = ParameterType.PARAMETER_STRING
             outcomes['beta'] = _set_parameter(
@@ -230,13 +239,13 @@ def test_bad_parameter_is_rejected_and_node_keeps_running(
 def test_nan_sample_never_produces_non_finite_command(
     ros_domain: int, ros_env: dict, tmp_path: Path
 ) -> None:
-    def inject(nodes: dict[str, NodeProcess], node: Node) -> None:
+    def inject(nodes: dict[str, NodeProcess], node: Node, seen: dict) -> None:
         publisher = node.create_publisher(
             ModalSensorSample, MODAL_SENSOR.name, qos_for(MODAL_SENSOR)
         )
 
         def worker() -> None:
-            time.sleep(3.0)
+            _wait_for_commands(seen, 200)
             for value in (math.nan, math.inf, -math.inf):
                 publisher.publish(ModalSensorSample(sequence=0, y=value))
                 time.sleep(0.2)
@@ -268,9 +277,9 @@ def test_str_killed_mid_run_is_detected(
 ) -> None:
     killed_at: list[float] = []
 
-    def kill(nodes: dict[str, NodeProcess], node: Node) -> None:
+    def kill(nodes: dict[str, NodeProcess], node: Node, seen: dict) -> None:
         def worker() -> None:
-            time.sleep(4.0)
+            _wait_for_commands(seen, 300)
             os.kill(nodes['str'].process.pid, signal.SIGKILL)
             killed_at.append(time.monotonic())
 

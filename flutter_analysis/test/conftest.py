@@ -31,7 +31,6 @@ for _package in ('flutter_analysis', 'flutter_core', 'flutter_recorder'):
         sys.path.insert(0, str(_REPO / _package))
 
 from flutter_analysis.synth import SimulatedRun, simulate, write_run  # noqa: E402
-
 from flutter_core.selftuner import ControllerMode  # noqa: E402
 from flutter_recorder.typestore import build_typestore  # noqa: E402
 

@@ -7,11 +7,11 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from rosbags.rosbag2 import StoragePlugin, Writer
+
 from flutter_analysis.bagdata import load_run, release_restarts
 from flutter_analysis.errors import AnalysisError
 from flutter_analysis.synth import simulate, write_run
-from rosbags.rosbag2 import StoragePlugin, Writer
-
 from flutter_core.flight import ramp_speed_ratio
 
 

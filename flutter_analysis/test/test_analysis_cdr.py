@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import numpy as np
+
 from flutter_analysis._cdr import decode_columns
 from flutter_analysis.bagdata import _columns
 

@@ -5,6 +5,7 @@ from __future__ import annotations
 from pathlib import Path
 
 import pytest
+
 from flutter_analysis.bagdata import load_run
 from flutter_analysis.errors import AnalysisError
 from flutter_analysis.figures import make_figures, plot_fig1_vs_fig2

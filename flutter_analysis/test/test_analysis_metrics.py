@@ -7,9 +7,9 @@ import math
 
 import numpy as np
 import pytest
+
 from flutter_analysis.bagdata import load_run
 from flutter_analysis.metrics import _moving_rms, compute_metrics, known_parameter_optimum
-
 from flutter_core.flight import FlightCondition, StoresConfiguration, reduced_model_at
 from flutter_core.models import DEFAULT_NOISE, discrete_intensities, spectral_factor
 

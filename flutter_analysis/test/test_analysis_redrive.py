@@ -7,6 +7,7 @@ from pathlib import Path
 
 import pytest
 import yaml
+
 from flutter_analysis.bagdata import load_run
 from flutter_analysis.errors import AnalysisError, RedriveMismatchError
 from flutter_analysis.redrive import check_reproduces, main, parse_override, redrive

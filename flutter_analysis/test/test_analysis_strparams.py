@@ -1,12 +1,12 @@
-"""The ROS-free parameter mapping round-trips and agrees with the STR node's own."""
+"""The STR parameter mapping (flutter_core.str_parameters) round-trips; run files load."""
 
 from __future__ import annotations
 
-import importlib
 from dataclasses import replace
 from pathlib import Path
 
 import pytest
+
 from flutter_analysis.errors import AnalysisError
 from flutter_analysis.strparams import (
     config_from_parameters,
@@ -15,7 +15,6 @@ from flutter_analysis.strparams import (
     parameters_from_config,
     parse_mode,
 )
-
 from flutter_core.selftuner import ControllerMode, P0Choice, StrConfig
 
 CONFIGS = [
@@ -53,15 +52,3 @@ def test_parameters_file(tmp_path: Path) -> None:
     path.write_text('just text\n')
     with pytest.raises(AnalysisError, match='expected a mapping'):
         load_parameters_file(path)
-
-
-def test_agrees_with_the_str_node() -> None:
-    try:
-        node = importlib.import_module('flutter_str_node.str_node')
-    except ImportError as error:  # needs rclpy and the generated flutter_msgs
-        pytest.skip(f'flutter_str_node.str_node not importable: {error}')
-    for config in CONFIGS:
-        values = parameters_from_config(config)
-        assert node.config_from_parameters(values) == config_from_parameters(values)
-    for name in ('open_loop', 'fixed_gain', 'adaptive'):
-        assert node.parse_mode(name) is parse_mode(name)

@@ -408,9 +408,10 @@ class PlantNode(Node):
         u = self._latch.take(self._index)
         missed = self._latch.deadline_misses > misses_before
         if missed and self._latch.deadline_misses <= 5:
+            zeroing = self._latch.controller_lost and self._latch.loss_action is LossAction.ZERO
             self.get_logger().warning(
                 f'no command for sample {self._index}: '
-                f'{"zeroing" if self._latch.controller_lost and self._latch.loss_action is LossAction.ZERO else "holding"} u = {u:+.4f}'
+                f'{"zeroing" if zeroing else "holding"} u = {u:+.4f}'
             )
         t = (self._index + 1) * self._dt
         if self._params['duration'] > 0.0 and t > self._params['duration'] + 1e-9:

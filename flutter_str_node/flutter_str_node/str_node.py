@@ -8,20 +8,23 @@ parameters, QoS and messages.
 from __future__ import annotations
 
 import math
-from dataclasses import replace
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING
 
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.node import Node
 
 from flutter_core import (
-    ArmaxModel,
     ConfigurationError,
     ControllerMode,
-    NonFiniteInputError,
-    P0Choice,
+    FlutterCoreError,
     SelfTuningRegulator,
-    StrConfig,
+)
+from flutter_core.str_parameters import (
+    CONFIG_PARAMETERS,
+    P0_NAMES,
+    config_from_parameters,
+    default_parameters,
+    parse_mode,
 )
 from flutter_msgs.msg import AileronCommand, ModalSensorSample, StoresReleaseEvent, StrState
 from flutter_msgs.srv import SetControllerMode
@@ -41,32 +44,42 @@ if TYPE_CHECKING:
 
 __all__ = ['StrNode', 'main']
 
-MODE_NAMES = {
-    'open_loop': ControllerMode.OPEN_LOOP,
-    'fixed_gain': ControllerMode.FIXED_GAIN,
-    'adaptive': ControllerMode.ADAPTIVE,
-}
 _MODE_TO_MSG = {
     ControllerMode.OPEN_LOOP: AileronCommand.MODE_OPEN_LOOP,
     ControllerMode.FIXED_GAIN: AileronCommand.MODE_FIXED_GAIN,
     ControllerMode.ADAPTIVE: AileronCommand.MODE_ADAPTIVE,
 }
 _MSG_TO_MODE = {value: mode for mode, value in _MODE_TO_MSG.items()}
-_P0_NAMES = {choice.name.lower(): choice for choice in P0Choice}
-_CONFIG_PARAMETERS = (
-    'lambda_prime',
-    'beta',
-    'b0_bar',
-    'theta0',
-    'p0_choice',
-    'trace_limit',
-    'actuator_limit',
-    'release_beta_min',
-    'design_a1',
-    'design_a2',
-    'design_b0',
-    'design_b1',
-)
+
+
+#: description, range enforced by rclpy, and further constraints, per parameter.
+_PARAMETER_DOCS = {
+    'mode': ('Controller mode at start-up', None, 'open_loop, fixed_gain or adaptive'),
+    'lambda_prime': (
+        "Control weighting lambda' of the GMV cost (2.6) [g/rad]",
+        float_range(0.0, 10.0),
+        '',
+    ),
+    'beta': ('Nominal RLS forgetting factor beta [-]', float_range(0.5, 1.0), ''),
+    'b0_bar': ('Fixed leading control coefficient b0_bar [g/rad]; 0 = design b0', None, ''),
+    'theta0': ('Initial estimate [f0, f1, g1/g0, g2/g0]; [0.0] = from the design', None, ''),
+    'p0_choice': ('Initial RLS covariance', None, ', '.join(P0_NAMES)),
+    'trace_limit': (
+        'Wind-up safeguard: bound on trace(P); 0 disables it (the raw algorithm)',
+        float_range(0.0, 1e12),
+        '',
+    ),
+    'actuator_limit': ('Aileron limit [rad]', float_range(1e-4, 1.0), ''),
+    'release_beta_min': (
+        'Smallest beta of the stores-release schedule (beta_p = 1 - 1/(p+1)) [-]',
+        float_range(0.01, 1.0),
+        '',
+    ),
+    'design_a1': ('Design model a1 [-]', None, ''),
+    'design_a2': ('Design model a2 [-]', None, ''),
+    'design_b0': ('Design model b0 [g/rad]', None, 'non-zero'),
+    'design_b1': ('Design model b1 [g/rad]', None, ''),
+}
 
 
 class StrNode(Node):
@@ -75,7 +88,7 @@ class StrNode(Node):
     def __init__(self) -> None:
         super().__init__('str')
         self._declare_parameters()
-        values = {name: self.get_parameter(name).value for name in _CONFIG_PARAMETERS}
+        values = {name: self.get_parameter(name).value for name in CONFIG_PARAMETERS}
         config = config_from_parameters(values)  # a bad start-up value fails loudly here
         mode = parse_mode(self.get_parameter('mode').value)
         self._str = SelfTuningRegulator(config, mode=mode)
@@ -110,82 +123,26 @@ class StrNode(Node):
 
     # -- parameters -------------------------------------------------------------------------
     def _declare_parameters(self) -> None:
-        defaults = StrConfig()
-        model = defaults.design_model
-        declare(
-            self,
-            'mode',
-            'fixed_gain',
-            'Controller mode at start-up',
-            constraints='open_loop, fixed_gain or adaptive',
-        )
-        declare(
-            self,
-            'lambda_prime',
-            defaults.lambda_prime,
-            "Control weighting lambda' of the GMV cost (2.6) [g/rad]",
-            value_range=float_range(0.0, 10.0),
-        )
-        declare(
-            self,
-            'beta',
-            defaults.beta,
-            'Nominal RLS forgetting factor beta [-]',
-            value_range=float_range(0.5, 1.0),
-        )
-        declare(
-            self,
-            'b0_bar',
-            0.0,
-            'Fixed leading control coefficient b0_bar [g/rad]; 0 = the design model b0',
-        )
-        declare(
-            self,
-            'theta0',
-            [0.0],
-            'Initial estimate [f0, f1, g1/g0, g2/g0]; [0.0] = from the GMV design',
-        )
-        declare(
-            self,
-            'p0_choice',
-            defaults.p0_choice.name.lower(),
-            'Initial RLS covariance',
-            constraints=', '.join(_P0_NAMES),
-        )
-        declare(
-            self,
-            'trace_limit',
-            defaults.trace_limit or 0.0,
-            'Wind-up safeguard: bound on trace(P); 0 disables it (the raw algorithm)',
-            value_range=float_range(0.0, 1e9),
-        )
-        declare(
-            self,
-            'actuator_limit',
-            defaults.actuator_limit,
-            'Aileron limit [rad]',
-            value_range=float_range(1e-4, 1.0),
-        )
-        declare(
-            self,
-            'release_beta_min',
-            defaults.release_beta_min,
-            'Smallest beta of the stores-release schedule (beta_p = 1 - 1/(p+1)) [-]',
-            value_range=float_range(0.01, 1.0),
-        )
-        declare(self, 'design_a1', model.a1, 'Design model a1 [-]')
-        declare(self, 'design_a2', model.a2, 'Design model a2 [-]')
-        declare(self, 'design_b0', model.b0, 'Design model b0 [g/rad]')
-        declare(self, 'design_b1', model.b1, 'Design model b1 [g/rad]')
+        """Declare every tuning value with its default (flutter_core), unit and range."""
+        defaults = default_parameters()
+        for name, (description, value_range, constraints) in _PARAMETER_DOCS.items():
+            declare(
+                self,
+                name,
+                defaults[name],
+                description,
+                value_range=value_range,
+                constraints=constraints,
+            )
 
     def _validate_parameters(self, parameters: list[Parameter]) -> SetParametersResult:
         """Accept a change only if it gives a valid configuration; then apply it."""
         changes = {p.name: p.value for p in parameters}
         try:
             mode = parse_mode(changes['mode']) if 'mode' in changes else None
-            if set(changes) & set(_CONFIG_PARAMETERS):
-                values = {name: self.get_parameter(name).value for name in _CONFIG_PARAMETERS}
-                values.update({k: v for k, v in changes.items() if k in _CONFIG_PARAMETERS})
+            if set(changes) & set(CONFIG_PARAMETERS):
+                values = {name: self.get_parameter(name).value for name in CONFIG_PARAMETERS}
+                values.update({k: v for k, v in changes.items() if k in CONFIG_PARAMETERS})
                 config = config_from_parameters(values)
                 self._str.reconfigure(config)
             if mode is not None:
@@ -206,7 +163,7 @@ class StrNode(Node):
         self._apply_due_events(msg.sequence)
         try:
             step = self._str.step(msg.y)
-        except NonFiniteInputError as error:  # the core's own guard; state is untouched
+        except FlutterCoreError as error:  # non-finite input or RLS breakdown: state untouched
             self._reject(msg, str(error))
             return
         self._last_sequence = msg.sequence
@@ -303,46 +260,6 @@ class StrNode(Node):
             self._pending_mode = (request.effective_sample, mode)
             response.message = f'mode {mode.name} from sample {request.effective_sample}'
         return response
-
-
-def parse_mode(name: Any) -> ControllerMode:
-    """Return the controller mode named by a parameter value."""
-    try:
-        return MODE_NAMES[str(name)]
-    except KeyError:
-        raise ValueError(f'mode must be one of {", ".join(MODE_NAMES)}, not {name!r}') from None
-
-
-def config_from_parameters(values: dict[str, Any]) -> StrConfig:
-    """Build and validate an ``StrConfig`` from parameter values (raises ConfigurationError)."""
-    p0_name = str(values['p0_choice'])
-    if p0_name not in _P0_NAMES:
-        raise ConfigurationError(
-            f'p0_choice must be one of {", ".join(_P0_NAMES)}, not {p0_name!r}'
-        )
-    theta0 = [float(v) for v in values['theta0']]
-    if theta0 != [0.0] and len(theta0) != 4:
-        raise ConfigurationError(f'theta0 needs 4 values, got {len(theta0)}')
-    if not all(math.isfinite(v) for v in theta0):
-        raise ConfigurationError('theta0 must be finite')
-    model = ArmaxModel(
-        a1=values['design_a1'],
-        a2=values['design_a2'],
-        b0=values['design_b0'],
-        b1=values['design_b1'],
-    )
-    return replace(
-        StrConfig(),
-        design_model=model,
-        lambda_prime=float(values['lambda_prime']),
-        beta=float(values['beta']),
-        b0_bar=float(values['b0_bar']) or None,
-        theta0=tuple(theta0) if len(theta0) == 4 else None,
-        p0_choice=_P0_NAMES[p0_name],
-        trace_limit=float(values['trace_limit']) or None,
-        actuator_limit=float(values['actuator_limit']),
-        release_beta_min=float(values['release_beta_min']),
-    )
 
 
 def main(args: list[str] | None = None) -> int:
