@@ -6,14 +6,14 @@ convention.
 
 QoS rationale:
 
-* control loop (sensor, command, supervisor status):
-  RELIABLE, VOLATILE, KEEP_LAST 10. Every sample matters to
-  the lockstep plant and the recorder; on loopback reliable costs no latency (measured), and
-  depth 10 (0.1 s at 100 Hz) bounds queuing so a stalled reader sees fresh data, not a backlog.
-* telemetry (STR state, plant status): RELIABLE, VOLATILE, KEEP_LAST 100, so the recorder keeps
-  every sample for re-drive and analysis without back-pressuring the loop for long.
+* control loop (sensor, command, supervisor status) and telemetry (STR state, plant status):
+  RELIABLE, VOLATILE, KEEP_ALL. Every sample matters to the lockstep plant, the recorder and
+  re-drive. A KEEP_LAST writer overwrites what a slow reader (the recorder under load) has
+  not acknowledged yet, and those samples are lost to it; KEEP_ALL writers keep them until
+  every reader has them. On loopback, reliable costs no latency (measured).
 * state and events (flight condition, stores release, supervisor events): RELIABLE,
-  TRANSIENT_LOCAL, so a late joiner (a recorder or a restarted node) gets the current state.
+  TRANSIENT_LOCAL, KEEP_LAST 20, so a late joiner (a recorder or a restarted node) gets the
+  current state and the recent events.
 """
 
 from __future__ import annotations
@@ -60,14 +60,12 @@ _PROFILES = {
     QosClass.CONTROL: QoSProfile(
         reliability=ReliabilityPolicy.RELIABLE,
         durability=DurabilityPolicy.VOLATILE,
-        history=HistoryPolicy.KEEP_LAST,
-        depth=10,
+        history=HistoryPolicy.KEEP_ALL,
     ),
     QosClass.TELEMETRY: QoSProfile(
         reliability=ReliabilityPolicy.RELIABLE,
         durability=DurabilityPolicy.VOLATILE,
-        history=HistoryPolicy.KEEP_LAST,
-        depth=100,
+        history=HistoryPolicy.KEEP_ALL,
     ),
     QosClass.STATE: QoSProfile(
         reliability=ReliabilityPolicy.RELIABLE,

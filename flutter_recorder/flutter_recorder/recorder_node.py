@@ -35,7 +35,7 @@ from rclpy.exceptions import ParameterUninitializedException
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.parameter import Parameter
-from rclpy.qos import QoSProfile
+from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.signals import SignalHandlerOptions
 
 from flutter_node_common.graph import MODAL_SENSOR, TOPICS, TopicSpec, qos_for
@@ -252,12 +252,22 @@ class RecorderNode(Node):
 
     @staticmethod
     def _subscription_qos(spec: TopicSpec, depth: int) -> QoSProfile:
-        """The graph's QoS with a deeper history: depth does not affect matching, and a
-        burst longer than the graph's depth (10 for control topics) would otherwise be
-        dropped silently by DDS while the executor is busy."""
+        """The graph's QoS, with a history that never drops what a reliable writer sends.
+
+        History does not affect matching. A reliable KEEP_ALL reader does not acknowledge
+        what it has no room for, so the writer (KEEP_ALL in the graph) resends it instead of
+        the reader dropping it; for best-effort topics a deep KEEP_LAST queue is the best
+        that can be done.
+        """
         qos = qos_for(spec)
+        if qos.reliability is ReliabilityPolicy.RELIABLE:
+            return QoSProfile(
+                history=HistoryPolicy.KEEP_ALL,
+                reliability=qos.reliability,
+                durability=qos.durability,
+            )
         return QoSProfile(
-            history=qos.history,
+            history=HistoryPolicy.KEEP_LAST,
             depth=max(qos.depth, depth),
             reliability=qos.reliability,
             durability=qos.durability,
