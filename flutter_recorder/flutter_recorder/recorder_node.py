@@ -378,6 +378,11 @@ def main(args: list[str] | None = None) -> int:
     except RecorderError as err:
         print(f'recorder: error: {err}', file=sys.stderr)
         code = 1
+    except Exception:
+        # rclpy raises RCLError instead of ExternalShutdownException when the signal lands
+        # while the executor builds its wait set; the bag is still closed in finally.
+        if rclpy.ok():
+            raise
     finally:
         if node is not None:
             try:

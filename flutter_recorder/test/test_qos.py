@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import pytest
-from rosbags.interfaces import QosDurability, QosHistory, QosReliability
+from rosbags.interfaces import QosDurability, QosReliability
 
 from flutter_node_common.graph import QosClass, TopicSpec, qos_for
 from flutter_recorder.qos import from_bag_qos, to_bag_qos
@@ -13,7 +13,7 @@ from flutter_recorder.qos import from_bag_qos, to_bag_qos
 def test_roundtrip(qos_class: QosClass) -> None:
     profile = qos_for(TopicSpec('x', 'std_msgs/msg/Empty', qos_class, ''))
     stored = to_bag_qos(profile)
-    assert stored.history == QosHistory.KEEP_LAST
+    assert stored.history.name == profile.history.name
     assert stored.depth == profile.depth
     assert stored.reliability == QosReliability.RELIABLE
     assert stored.durability.name == profile.durability.name
