@@ -24,6 +24,7 @@ import time
 from pathlib import Path
 
 import numpy as np
+import yaml
 
 from flutter_bringup.runner import NodeProcess, run_scenario
 from flutter_bringup.scenario import find_scenario, load_scenario
@@ -74,7 +75,14 @@ def _percentiles(values_ms: np.ndarray) -> str:
 
 
 def run_case(
-    *, rate: float, seconds: float, lockstep: bool, executor: str, domain: int, out: Path
+    *,
+    rate: float,
+    seconds: float,
+    lockstep: bool,
+    executor: str,
+    domain: int,
+    out: Path,
+    record: bool = False,
 ) -> dict[str, object]:
     scenario = load_scenario(
         find_scenario('constant_speed'),
@@ -96,7 +104,7 @@ def run_case(
     result = run_scenario(
         scenario,
         output_root=out,
-        record=False,
+        record=record,
         env=env,
         echo=False,
         wall_timeout=seconds * 3 + 120,
@@ -110,7 +118,9 @@ def run_case(
     period_error_ms = np.abs(np.diff(ticks) / 1e6 - 1e3 / rate) if ticks.size > 1 else np.array([])
     publish = np.sort(timing['publish_ns'])
     steps_per_s = (publish.size - 1) / ((publish[-1] - publish[0]) / 1e9) if publish.size > 1 else 0
+    recorded = _recorded_sensor_samples(result.bag_path) if record else None
     return {
+        'recorded': recorded,
         'ok': result.ok,
         'failures': result.failures,
         'latency_ms': latency_ms,
@@ -122,6 +132,18 @@ def run_case(
     }
 
 
+def _recorded_sensor_samples(bag_path: Path | None) -> int:
+    """Sensor messages in a bag, from its metadata.yaml (written by the recorder)."""
+    if bag_path is None or not (bag_path / 'metadata.yaml').is_file():
+        return 0
+    info = yaml.safe_load((bag_path / 'metadata.yaml').read_text())['rosbag2_bagfile_information']
+    return sum(
+        t['message_count']
+        for t in info['topics_with_message_count']
+        if t['topic_metadata']['name'].endswith('/modal_sensor')
+    )
+
+
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument('--rt-seconds', type=float, default=600.0, help='100 Hz run length')
@@ -131,6 +153,19 @@ def main() -> int:
     )
     parser.add_argument('--executors', nargs='+', default=list(EXECUTORS), choices=EXECUTORS)
     parser.add_argument('--domain', type=int, default=140)
+    parser.add_argument(
+        '--record-seconds',
+        type=float,
+        default=600.0,
+        help='100 Hz run with the recorder on all topics',
+    )
+    parser.add_argument(
+        '--record-rates',
+        type=float,
+        nargs='*',
+        default=[500.0, 1000.0, 2000.0],
+        help='sensor rates [Hz] of the 20 s recorder sweep',
+    )
     args = parser.parse_args()
     commit = subprocess.run(
         ['git', 'rev-parse', '--short', 'HEAD'], capture_output=True, text=True, check=False
@@ -176,9 +211,33 @@ def main() -> int:
                 )
                 if not r['ok']:
                     print(f'|  | run failed: {r["failures"]} |', flush=True)
+        print(
+            '\n| recorder (all topics) | samples published | sensor samples in the bag |'
+            ' lost | deadline misses |'
+        )
+        print('|---|---|---|---|---|')
+        for rate, seconds in [(100.0, args.record_seconds)] + [
+            (r, 20.0) for r in args.record_rates
+        ]:
+            r = run_case(
+                rate=rate,
+                seconds=seconds,
+                lockstep=False,
+                executor='single_threaded',
+                domain=args.domain,
+                out=out,
+                record=True,
+            )
+            lost = r['samples'] - r['recorded']
+            print(
+                f'| {rate:g} Hz, {seconds:g} s | {r["samples"]} | {r["recorded"]} | {lost} | '
+                f'{r["misses"]} |',
+                flush=True,
+            )
         print('\n| lockstep | executor | simulated [s] | steps | steps/s | real-time factor |')
         print('|---|---|---|---|---|---|')
-        for executor in args.executors:
+        lockstep_cases = [(e, False) for e in args.executors] + [('single_threaded', True)]
+        for executor, record in lockstep_cases:
             r = run_case(
                 rate=100.0,
                 seconds=args.lockstep_seconds,
@@ -186,9 +245,11 @@ def main() -> int:
                 executor=executor,
                 domain=args.domain,
                 out=out,
+                record=record,
             )
+            label = '100 Hz, recorder on' if record else '100 Hz'
             print(
-                f'| 100 Hz | {executor} | {args.lockstep_seconds:g} | {r["samples"]} | '
+                f'| {label} | {executor} | {args.lockstep_seconds:g} | {r["samples"]} | '
                 f'{r["steps_per_s"]:.0f} | {r["steps_per_s"] / 100.0:.1f}x |',
                 flush=True,
             )

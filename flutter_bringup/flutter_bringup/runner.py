@@ -147,14 +147,17 @@ def _start(
 
 def _stop(node: NodeProcess, failures: list[str]) -> int:
     if node.process.poll() is None:
-        node.process.send_signal(signal.SIGINT)
+        node.process.send_signal(signal.SIGINT)  # no-op if already sent by the caller
         try:
             node.process.wait(timeout=STOP_TIMEOUT_S)
         except subprocess.TimeoutExpired:
+            node.process.send_signal(signal.SIGUSR1)  # the node's stacks go to its log
+            time.sleep(1.0)
             node.process.kill()
             node.process.wait()
             failures.append(
                 f'{node.spec.name}: did not stop within {STOP_TIMEOUT_S:g} s of SIGINT; killed'
+                f'\n{node.tail(60)}'
             )
     code = node.process.returncode
     if code != 0 and not any(f.startswith(f'{node.spec.name}:') for f in failures):
@@ -232,9 +235,14 @@ def run_scenario(
         exit_codes = {}
         # Let in-flight messages reach the recorder, then stop in order.
         time.sleep(0.3)
+        # The graph's nodes get SIGINT together (they do not depend on each other to stop),
+        # then the recorder, so that it keeps everything they sent.
         order = [n for n in SHUTDOWN_ORDER if n in nodes]
         order += [n for n in nodes if n not in order and n not in ('recorder', 'plant')]
         order += [n for n in ('plant', 'recorder') if n in nodes]
+        for name in order:
+            if name != 'recorder' and nodes[name].process.poll() is None:
+                nodes[name].process.send_signal(signal.SIGINT)
         for name in order:
             exit_codes[name] = _stop(nodes[name], failures)
     result = RunResult(

@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
+import faulthandler
 import os
+import signal
 from typing import TYPE_CHECKING
 
 import rclpy
@@ -42,6 +44,9 @@ def run_node(factory: Callable[[], Node], args: Sequence[str] | None = None) -> 
     ``ExternalShutdownException``; both are a clean exit (0). A node may end its own run by
     calling ``rclpy.try_shutdown()`` after setting ``node.exit_code`` (default 0).
     """
+    # `kill -USR1 <pid>` prints every thread's stack to the log: the runner does it before
+    # it kills a node that does not stop, so a hang leaves a trace.
+    faulthandler.register(signal.SIGUSR1, all_threads=True)
     rclpy.init(args=args)
     node = None
     try:

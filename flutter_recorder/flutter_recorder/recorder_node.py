@@ -22,7 +22,9 @@ Parameters:
 
 from __future__ import annotations
 
+import faulthandler
 import importlib
+import signal
 import sys
 import time
 from typing import TYPE_CHECKING
@@ -367,6 +369,7 @@ def main(args: list[str] | None = None) -> int:
     """Run the recorder until SIGINT or SIGTERM; return the process exit code."""
     # rclpy's own handlers for both signals shut the context down, which wakes the executor
     # even while it waits inside rcl_wait (a Python-level handler would only run later).
+    faulthandler.register(signal.SIGUSR1, all_threads=True)  # stacks to the log on demand
     rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.ALL)
     node: RecorderNode | None = None
     code = 0
