@@ -145,9 +145,10 @@ def _start(
     return NodeProcess(spec=spec, process=process, log_path=log_path, log_file=log_file)
 
 
-def _stop(node: NodeProcess, failures: list[str]) -> int:
+def _stop(node: NodeProcess, failures: list[str], *, signalled: bool = False) -> int:
     if node.process.poll() is None:
-        node.process.send_signal(signal.SIGINT)  # no-op if already sent by the caller
+        if not signalled:  # a second SIGINT would kill a node that is already shutting down
+            node.process.send_signal(signal.SIGINT)
         try:
             node.process.wait(timeout=STOP_TIMEOUT_S)
         except subprocess.TimeoutExpired:
@@ -240,11 +241,13 @@ def run_scenario(
         order = [n for n in SHUTDOWN_ORDER if n in nodes]
         order += [n for n in nodes if n not in order and n not in ('recorder', 'plant')]
         order += [n for n in ('plant', 'recorder') if n in nodes]
+        signalled = set()
         for name in order:
             if name != 'recorder' and nodes[name].process.poll() is None:
                 nodes[name].process.send_signal(signal.SIGINT)
+                signalled.add(name)
         for name in order:
-            exit_codes[name] = _stop(nodes[name], failures)
+            exit_codes[name] = _stop(nodes[name], failures, signalled=name in signalled)
     result = RunResult(
         run_dir=run_dir,
         bag_path=bag_path,
