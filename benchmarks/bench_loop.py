@@ -29,7 +29,7 @@ import yaml
 from flutter_bringup.runner import NodeProcess, run_scenario
 from flutter_bringup.scenario import find_scenario, load_scenario
 
-EXECUTORS = ('single_threaded', 'events')
+EXECUTORS = ('single_threaded', 'multi_threaded')
 CLOCK_TICKS = os.sysconf('SC_CLK_TCK')
 
 
@@ -144,26 +144,51 @@ def _recorded_sensor_samples(bag_path: Path | None) -> int:
     )
 
 
+def _print_loop_row(label: str, executor: str, r: dict[str, object], record: bool) -> None:
+    cpu = r['cpu']
+    cpu_text = ' / '.join(
+        f'{cpu.get(n, float("nan")):.1f}' for n in ('plant', 'str', 'supervisor', 'recorder')
+    )
+    miss_pct = 100.0 * r['misses'] / max(1, r['samples'])
+    lost = r['samples'] - r['recorded'] if record else 'n/a'
+    print(
+        f'| {label} | {executor} | {r["samples"]} | {r["misses"]} ({miss_pct:.3f} %) | '
+        f'{_percentiles(r["latency_ms"])} | {_percentiles(r["period_error_ms"])} | '
+        f'{cpu_text} | {lost} |',
+        flush=True,
+    )
+    if not r['ok']:
+        print(f'|  | run failed: {r["failures"]} |', flush=True)
+
+
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument('--rt-seconds', type=float, default=600.0, help='100 Hz run length')
+    parser.add_argument(
+        '--rt-seconds',
+        type=float,
+        default=600.0,
+        help='100 Hz run length, default executor, recorder on',
+    )
+    parser.add_argument(
+        '--rt-short-seconds',
+        type=float,
+        default=120.0,
+        help='100 Hz run length for the other executors',
+    )
     parser.add_argument('--khz-seconds', type=float, default=60.0, help='1 kHz run length')
     parser.add_argument(
-        '--lockstep-seconds', type=float, default=60.0, help='simulated seconds of the lockstep run'
+        '--lockstep-seconds',
+        type=float,
+        default=60.0,
+        help='simulated seconds of the lockstep runs',
     )
     parser.add_argument('--executors', nargs='+', default=list(EXECUTORS), choices=EXECUTORS)
     parser.add_argument('--domain', type=int, default=140)
     parser.add_argument(
-        '--record-seconds',
-        type=float,
-        default=600.0,
-        help='100 Hz run with the recorder on all topics',
-    )
-    parser.add_argument(
         '--record-rates',
         type=float,
         nargs='*',
-        default=[500.0, 1000.0, 2000.0],
+        default=[200.0, 500.0, 1000.0],
         help='sensor rates [Hz] of the 20 s recorder sweep',
     )
     args = parser.parse_args()
@@ -181,62 +206,58 @@ def main() -> int:
         print(
             '\n| case | executor | samples | deadline misses | round trip p50 / p99 / p99.9 /'
             ' max [ms] | timer error p50 / p99 / p99.9 / max [ms] | CPU % plant / str /'
-            ' supervisor |'
+            ' supervisor / recorder | sensor samples lost by the recorder |'
         )
-        print('|---|---|---|---|---|---|---|')
+        print('|---|---|---|---|---|---|---|---|')
+        # The long 100 Hz run records every topic, as every real run does.
         cases = [
-            ('100 Hz real time', 100.0, args.rt_seconds),
-            ('1 kHz real time', 1000.0, args.khz_seconds),
+            (
+                f'100 Hz, {args.rt_seconds:g} s, recorder on',
+                100.0,
+                args.rt_seconds,
+                args.executors[0],
+                True,
+            )
         ]
-        for label, rate, seconds in cases:
-            for executor in args.executors:
-                r = run_case(
-                    rate=rate,
-                    seconds=seconds,
-                    lockstep=False,
-                    executor=executor,
-                    domain=args.domain,
-                    out=out,
-                )
-                cpu = r['cpu']
-                cpu_text = ' / '.join(
-                    f'{cpu.get(n, float("nan")):.1f}' for n in ('plant', 'str', 'supervisor')
-                )
-                miss_pct = 100.0 * r['misses'] / max(1, r['samples'])
-                print(
-                    f'| {label}, {seconds:g} s | {executor} | {r["samples"]} | {r["misses"]} '
-                    f'({miss_pct:.3f} %) | {_percentiles(r["latency_ms"])} | '
-                    f'{_percentiles(r["period_error_ms"])} | {cpu_text} |',
-                    flush=True,
-                )
-                if not r['ok']:
-                    print(f'|  | run failed: {r["failures"]} |', flush=True)
-        print(
-            '\n| recorder (all topics) | samples published | sensor samples in the bag |'
-            ' lost | deadline misses |'
-        )
-        print('|---|---|---|---|---|')
-        for rate, seconds in [(100.0, args.record_seconds)] + [
-            (r, 20.0) for r in args.record_rates
-        ]:
+        cases += [
+            (
+                f'100 Hz, {args.rt_short_seconds:g} s, recorder on',
+                100.0,
+                args.rt_short_seconds,
+                e,
+                True,
+            )
+            for e in args.executors[1:]
+        ]
+        cases += [
+            (f'1 kHz, {args.khz_seconds:g} s', 1000.0, args.khz_seconds, e, False)
+            for e in args.executors
+        ]
+        for label, rate, seconds, executor, record in cases:
             r = run_case(
                 rate=rate,
                 seconds=seconds,
                 lockstep=False,
-                executor='single_threaded',
+                executor=executor,
+                domain=args.domain,
+                out=out,
+                record=record,
+            )
+            _print_loop_row(label, executor, r, record)
+        for rate in args.record_rates:
+            r = run_case(
+                rate=rate,
+                seconds=20.0,
+                lockstep=False,
+                executor=args.executors[0],
                 domain=args.domain,
                 out=out,
                 record=True,
             )
-            lost = r['samples'] - r['recorded']
-            print(
-                f'| {rate:g} Hz, {seconds:g} s | {r["samples"]} | {r["recorded"]} | {lost} | '
-                f'{r["misses"]} |',
-                flush=True,
-            )
+            _print_loop_row(f'{rate:g} Hz, 20 s, recorder on', args.executors[0], r, True)
         print('\n| lockstep | executor | simulated [s] | steps | steps/s | real-time factor |')
         print('|---|---|---|---|---|---|')
-        lockstep_cases = [(e, False) for e in args.executors] + [('single_threaded', True)]
+        lockstep_cases = [(e, False) for e in args.executors] + [(args.executors[0], True)]
         for executor, record in lockstep_cases:
             r = run_case(
                 rate=100.0,

@@ -48,6 +48,7 @@ __all__ = [
     "CONTROLLERS",
     "SCENARIOS",
     "RunMetrics",
+    "best_law_radius",
     "closed_loop_radius",
     "design_lambda",
     "main",

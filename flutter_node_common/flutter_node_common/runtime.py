@@ -8,7 +8,12 @@ import signal
 from typing import TYPE_CHECKING
 
 import rclpy
-from rclpy.executors import Executor, ExternalShutdownException, SingleThreadedExecutor
+from rclpy.executors import (
+    Executor,
+    ExternalShutdownException,
+    MultiThreadedExecutor,
+    SingleThreadedExecutor,
+)
 
 if TYPE_CHECKING:
     from collections.abc import Callable, Sequence
@@ -18,22 +23,19 @@ if TYPE_CHECKING:
 __all__ = ['EXECUTORS', 'run_node']
 
 #: Executors a node can spin with, chosen by the FLUTTER_EXECUTOR environment variable.
-EXECUTORS = ('single_threaded', 'events')
+#: rclpy.experimental.EventsExecutor is left out on purpose: in rclpy 7.1.6 (the Jazzy wheels)
+#: its timers never fired, and an STR node spun with it answered no sample at 91 % CPU and
+#: ignored SIGINT (measured; docs/performance.md).
+EXECUTORS = ('single_threaded', 'multi_threaded')
 
 
-def _make_executor(node: Node) -> Executor:
-    """The executor named by ``FLUTTER_EXECUTOR`` (default: single_threaded).
-
-    rclpy 7.1's EventsExecutor never fired a timer in our measurements, so a node with timers
-    keeps the single-threaded executor whatever is asked.
-    """
+def _make_executor() -> Executor:
+    """The executor named by ``FLUTTER_EXECUTOR`` (default: single_threaded)."""
     name = os.environ.get('FLUTTER_EXECUTOR', 'single_threaded')
-    if name not in EXECUTORS:
+    if name == 'multi_threaded':
+        return MultiThreadedExecutor()
+    if name != 'single_threaded':
         raise ValueError(f'FLUTTER_EXECUTOR must be one of {", ".join(EXECUTORS)}, not {name!r}')
-    if name == 'events' and not list(node.timers):
-        from rclpy.experimental import EventsExecutor  # noqa: PLC0415
-
-        return EventsExecutor()
     return SingleThreadedExecutor()
 
 
@@ -51,7 +53,7 @@ def run_node(factory: Callable[[], Node], args: Sequence[str] | None = None) -> 
     node = None
     try:
         node = factory()
-        executor = _make_executor(node)
+        executor = _make_executor()
         executor.add_node(node)
         executor.spin()
     except (KeyboardInterrupt, ExternalShutdownException):

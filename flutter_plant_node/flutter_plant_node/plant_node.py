@@ -24,11 +24,13 @@ from rosgraph_msgs.msg import Clock as ClockMsg
 
 from flutter_core import (
     FlightCondition,
+    FlutterCoreError,
     NoiseIntensities,
     ReducedOrderPlant,
     StoresConfiguration,
     ramp_speed_ratio,
 )
+from flutter_core.full_order import FullOrderPlant
 from flutter_msgs.msg import (
     AileronCommand,
     ModalSensorSample,
@@ -74,12 +76,23 @@ class PlantNode(Node):
         self._condition = FlightCondition(
             speed_ratio=self._speed_at(0.0), stores=StoresConfiguration.CARRIED
         )
-        self._plant = ReducedOrderPlant(
-            condition=self._condition,
-            noise=NoiseIntensities(gust=p['gust_intensity'], sensor=p['sensor_noise_intensity']),
-            seed=p['seed'],
-            variation=p['variation'],
-        )
+        noise = NoiseIntensities(gust=p['gust_intensity'], sensor=p['sensor_noise_intensity'])
+        if p['plant_model'] == 'reduced':
+            self._plant = ReducedOrderPlant(
+                condition=self._condition, noise=noise, seed=p['seed'], variation=p['variation']
+            )
+            self._model_name = 'reduced'
+        else:
+            self._plant = FullOrderPlant(
+                condition=self._condition,
+                configuration=p['configuration'],
+                noise=noise,
+                seed=p['seed'],
+                variation=p['variation'],
+            )
+            self._model_name = f'full_order/configuration_{p["configuration"]}'
+        self._truth = self._plant.model  # second-order truth; costly to refit for full order
+        self._truth_index = -1
         self._latch = CommandLatch(
             loss_action=LossAction(p['loss_action']), loss_after=p['loss_after_samples']
         )
@@ -116,12 +129,13 @@ class PlantNode(Node):
         self.create_subscription(
             AileronCommand, AILERON_COMMAND.name, self._on_command, qos_for(AILERON_COMMAND)
         )
-        self.create_subscription(
-            SupervisorStatus,
-            SUPERVISOR_STATUS.name,
-            self._on_supervisor_status,
-            qos_for(SUPERVISOR_STATUS),
-        )
+        if p['lockstep'] and p['lockstep_supervisor_gate']:  # no wake-ups for nothing in real time
+            self.create_subscription(
+                SupervisorStatus,
+                SUPERVISOR_STATUS.name,
+                self._on_supervisor_status,
+                qos_for(SUPERVISOR_STATUS),
+            )
         self.create_subscription(
             StoresReleaseEvent,
             STORES_RELEASE.name,
@@ -198,6 +212,23 @@ class PlantNode(Node):
                 _default_noise().sensor,
                 'Continuous sensor-noise intensity W [g^2 s]',
                 value_range=float_range(0.0, 1e3),
+                **ro,
+            ),
+            'plant_model': declare(
+                self,
+                'plant_model',
+                'reduced',
+                'Plant model: reduced (second-order, paper Section II) or full_order (typical '
+                'section with unsteady aerodynamics and Section III augmentation)',
+                constraints='reduced or full_order',
+                **ro,
+            ),
+            'configuration': declare(
+                self,
+                'configuration',
+                1,
+                'Full-order model: stores configuration 1, 2 or 3 (see docs/full-order-model.md)',
+                value_range=int_range(1, 3),
                 **ro,
             ),
             'variation': declare(
@@ -306,6 +337,11 @@ class PlantNode(Node):
         if self._params['speed_profile'] not in ('constant', 'ramp'):
             raise ValueError(
                 f"speed_profile must be 'constant' or 'ramp', not {self._params['speed_profile']!r}"
+            )
+        if self._params['plant_model'] not in ('reduced', 'full_order'):
+            raise ValueError(
+                f"plant_model must be 'reduced' or 'full_order', "
+                f'not {self._params["plant_model"]!r}'
             )
         if self._params['loss_action'] not in ('hold', 'zero'):
             raise ValueError(
@@ -456,13 +492,23 @@ class PlantNode(Node):
         )
         if not (force or changed or self._index % rate == 0):
             return
-        model = self._plant.model
+        # The full-order plant's second-order fit costs ~10 ms: refit at 1 Hz and on changes
+        # of configuration only, not on every small speed step of a ramp.
+        if (
+            self._model_name == 'reduced'
+            or force
+            or self._condition_changed
+            or self._index - self._truth_index >= rate
+        ):
+            self._truth = self._plant.model
+            self._truth_index = self._index
+        model = self._truth
         noise = self._plant.noise
         msg = FlightConditionMsg(
             sample_index=max(self._index, 0),
             speed_ratio=float(self._condition.speed_ratio),
             stores=_STORES_TO_MSG[self._condition.stores],
-            plant_model='reduced',
+            plant_model=self._model_name,
             a=[model.a1, model.a2],
             b=[model.b0, model.b1],
             c=[model.c1, model.c2],
@@ -507,10 +553,16 @@ class PlantNode(Node):
             or self._condition.stores is StoresConfiguration.RELEASED
         ):
             return
-        self._condition = FlightCondition(
+        released = FlightCondition(
             speed_ratio=self._condition.speed_ratio, stores=StoresConfiguration.RELEASED
         )
-        self._plant.set_condition(self._condition)
+        try:
+            self._plant.set_condition(released)
+        except FlutterCoreError as error:  # e.g. a full-order configuration with no release
+            self.get_logger().error(f'stores release ignored: {error}')
+            self._release_sample = None
+            return
+        self._condition = released
         self._condition_changed = True  # publish it with the sample
 
     # -- shutdown ---------------------------------------------------------------------------

@@ -139,8 +139,9 @@ class SupervisorNode(Node):
         self.create_service(ReleaseStores, RELEASE_STORES_SERVICE, self._on_release_request)
         self._mode_client = self.create_client(SetControllerMode, SET_CONTROLLER_MODE_SERVICE)
         self.create_timer(1.0, self._publish_diagnostics)  # node clock: sim time in lockstep
-        # Retries a pending mode switch while the STR's service is still being discovered.
-        self.create_timer(
+        # Retries a pending mode switch while the STR's service is still being discovered;
+        # cancelled once the switch is settled, so it costs nothing in steady operation.
+        self._retry_timer = self.create_timer(
             0.02, self._maybe_switch_mode, clock=Clock(clock_type=ClockType.STEADY_TIME)
         )
 
@@ -247,6 +248,9 @@ class SupervisorNode(Node):
 
     # -- mode management --------------------------------------------------------------------
     def _maybe_switch_mode(self) -> None:
+        if self._onset_ratio <= 0.0 or self._mode_switched or self._switch_failed:
+            self._retry_timer.cancel()
+            return
         if (
             self._switch_sample is None
             or self._mode_switched

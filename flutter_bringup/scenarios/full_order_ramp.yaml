@@ -1,0 +1,44 @@
+# Full-order validation (paper Section III, Fig. 3 protocol) on stores configuration 1:
+# V from 0.9 to 1.3 Vf over 20 s, then held; fixed gains until V = Vf, then adaptive.
+# The plant is the typical section with unsteady aerodynamics, actuator, sensor roll-off,
+# washout and the blended flutter-mode sensor (docs/full-order-model.md). The STR's design
+# model is the second-order model identified from it at Vf (flutter_core.full_order.
+# design_model(1)); lambda = 3 (lambda' = 3 |b0|), the smallest value stable on the full
+# model at 0.9 and 1.0 Vf (docs/full-order-results.md). Configurations 2 and 3: override
+# plant.configuration and the design_* values (their STR diverges at 1.3 Vf, see the doc).
+name: full_order_ramp
+description: Full-order plant, configuration 1, ramp 0.9 -> 1.3 Vf (paper Fig. 3)
+duration: 40.0
+lockstep: true
+seed: 1
+namespace: /flutter
+nodes:
+  plant:
+    package: flutter_plant_node
+    executable: plant
+    parameters:
+      plant_model: full_order
+      configuration: 1
+      speed_profile: ramp
+      ramp_start_ratio: 0.9
+      ramp_end_ratio: 1.3
+      ramp_duration: 20.0
+  str:
+    package: flutter_str_node
+    executable: str
+    parameters:
+      mode: fixed_gain
+      design_a1: -1.9354307062615919
+      design_a2: 1.0031580454938247
+      design_b0: 0.24380920979997142
+      design_b1: -0.21544590262958668
+      lambda_prime: 0.7314276293999143
+  supervisor:
+    package: flutter_supervisor
+    executable: supervisor
+    parameters:
+      adaptive_onset_speed_ratio: 1.0
+  recorder:
+    package: flutter_recorder
+    executable: recorder
+    parameters: {}
