@@ -93,6 +93,23 @@ def executable_path(package: str, executable: str) -> Path:
     return path
 
 
+def software_version() -> str:
+    """flutter-str's version: the package version, plus the git commit when run from a clone."""
+    version = 'flutter_bringup 0.1.0'
+    try:
+        commit = subprocess.run(
+            ['git', 'describe', '--always', '--dirty'],
+            cwd=Path(__file__).resolve().parent,
+            capture_output=True,
+            text=True,
+            timeout=5,
+            check=False,
+        ).stdout.strip()
+    except (OSError, subprocess.TimeoutExpired):
+        commit = ''
+    return f'{version} ({commit})' if commit else version
+
+
 def node_parameters(
     scenario: Scenario, spec: NodeSpec, bag_path: Path | None, *, started: set[str]
 ) -> dict[str, Any]:
@@ -108,6 +125,17 @@ def node_parameters(
     if spec.name == 'recorder' and bag_path is not None:
         parameters['bag_path'] = str(bag_path)
         parameters.setdefault('scenario_text', scenario.text)
+        parameters.setdefault('software_version', software_version())
+        # Every node's parameters travel with the bag, as the YAML each node was given.
+        parameters.setdefault(
+            'metadata',
+            [
+                f'parameters.{other.name}='
+                + yaml.safe_dump(node_parameters(scenario, other, None, started=started))
+                for other in scenario.nodes
+                if other.name != 'recorder' and other.name in started
+            ],
+        )
     return parameters
 
 
