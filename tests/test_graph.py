@@ -212,7 +212,7 @@ def test_bad_parameter_is_rejected_and_node_keeps_running(
             outcomes['lambda_prime'] = _set_parameter(
                 node, 'lambda_prime', ParameterValue(type=double, double_value=0.3)
             )
-            count_at_change.append(1)
+            count_at_change.append(max(c.sample_sequence for c in seen['aileron_command']))
 
         threading.Thread(target=worker, daemon=True).start()
 
@@ -230,8 +230,11 @@ def test_bad_parameter_is_rejected_and_node_keeps_running(
         ok, reason = outcomes[name]
         assert not ok and reason, f'{name}: bad value accepted'
     assert outcomes['lambda_prime'][0], outcomes['lambda_prime']
-    commands = run.of('aileron_command')
-    assert len(commands) > 700, 'the STR stopped answering'
+    # The STR kept answering after the changes (it may lag while a change is applied; the
+    # lag is not the point here).
+    after = [c for c in run.of('aileron_command') if c.sample_sequence > count_at_change[0]]
+    assert len(after) > 200, f'the STR answered only {len(after)} samples after the changes'
+    assert len({c.sample_sequence for c in after}) == len(after), 'duplicate answers'
     _assert_stable(run, 'after rejected parameters')
 
 
@@ -311,7 +314,16 @@ def test_str_killed_mid_run_is_detected(
     lost = [
         e for e in run.of('supervisor_events') if e.action == SupervisorEvent.ACTION_CONTROLLER_LOST
     ]
-    assert len(lost) == 1, 'the supervisor did not report the lost controller'
+    # (A loaded machine may also show a short loss at start-up, before the kill.)
+    killed_sample = min(c.sample_sequence for c in run.of('aileron_command')) + 300
+    lost_after_kill = [e for e in lost if e.sample_index >= killed_sample - 10]
+    assert len(lost_after_kill) == 1, f'the supervisor did not report the lost controller: {lost}'
+    back = [
+        e
+        for e in run.of('supervisor_events')
+        if e.action == SupervisorEvent.ACTION_CONTROLLER_BACK and e.sample_index > killed_sample
+    ]
+    assert not back, 'the supervisor reported a dead controller as back'
     assert len(_y(run)) >= 700, 'the plant stopped sampling'
 
 

@@ -22,6 +22,8 @@ if TYPE_CHECKING:
 
 __all__ = ['EXECUTORS', 'run_node']
 
+SHUTDOWN_POLL_S = 0.2  # longest an idle node waits before it checks for shutdown
+
 #: Executors a node can spin with, chosen by the FLUTTER_EXECUTOR environment variable.
 #: rclpy.experimental.EventsExecutor is left out on purpose: in rclpy 7.1.6 (the Jazzy wheels)
 #: its timers never fired, and an STR node spun with it answered no sample at 91 % CPU and
@@ -55,7 +57,12 @@ def run_node(factory: Callable[[], Node], args: Sequence[str] | None = None) -> 
         node = factory()
         executor = _make_executor()
         executor.add_node(node)
-        executor.spin()
+        # Not executor.spin(): a SIGINT that lands while the executor builds its wait set is
+        # not seen until something else wakes it, and a node whose inputs have stopped (the
+        # end of a run) then waits forever (seen here: nodes hanging on SIGINT). Waking at
+        # least every 0.2 s bounds the shutdown delay.
+        while rclpy.ok():
+            executor.spin_once(timeout_sec=SHUTDOWN_POLL_S)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except Exception:
