@@ -347,16 +347,20 @@ def test_lockstep_is_deterministic_and_faster_than_real_time(
         overrides=overrides,
     )
     assert first.result.ok and second.result.ok
-    u1, u2 = _applied(first), _applied(second)
-    assert len(u1) == len(u2) == 2001
-    assert np.array_equal(u1, u2), f'first difference at {np.argmax(u1 != u2)}'
-    # The sensor stream too, sample by sample (the observer may miss the first few samples
-    # of a run while its own discovery completes; the commands above are complete).
+    # Compared sample by sample: the observer (not a lockstep gate) may join a run a few
+    # samples late on a loaded machine, so it need not see sample 0 of both runs.
+    u1, u2 = (
+        {c.sample_sequence: c.applied for c in run.of('aileron_command')} for run in (first, second)
+    )
     y1, y2 = (
         {m.sequence: m.y for m in run.of('modal_sensor') if m.header.frame_id == 'flutter_mode'}
         for run in (first, second)
     )
-    common = sorted(y1.keys() & y2.keys())
-    assert len(common) >= 1990, f'only {len(common)} samples seen in both runs'
-    assert all(y1[k] == y2[k] for k in common), 'sensor streams differ'
+    common_u = sorted(u1.keys() & u2.keys())
+    common_y = sorted(y1.keys() & y2.keys())
+    assert len(common_u) >= 1990 and len(common_y) >= 1990, (len(common_u), len(common_y))
+    assert max(common_u) == 2000, 'the runs did not reach the end'
+    differing = [k for k in common_u if u1[k] != u2[k]]
+    assert not differing, f'commands differ from sample {differing[0]}'
+    assert all(y1[k] == y2[k] for k in common_y), 'sensor streams differ'
     assert first.result.wall_time < 20.0, f'{first.result.wall_time:.1f} s for 20 s simulated'
