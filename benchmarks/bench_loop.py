@@ -14,6 +14,7 @@ the plant's 100 Hz (1 kHz) tick intervals from the nominal period.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import os
 import platform
 import subprocess
@@ -29,7 +30,7 @@ import yaml
 from flutter_bringup.runner import NodeProcess, run_scenario
 from flutter_bringup.scenario import find_scenario, load_scenario
 
-EXECUTORS = ('single_threaded', 'multi_threaded')
+EXECUTORS = ('events', 'single_threaded', 'multi_threaded')
 CLOCK_TICKS = os.sysconf('SC_CLK_TCK')
 
 
@@ -51,7 +52,10 @@ class CpuMeter:
 
         def sample() -> None:
             time.sleep(settle)
-            self.start = {n: (time.monotonic(), _cpu_seconds(p)) for n, p in self._pids.items()}
+            try:
+                self.start = {n: (time.monotonic(), _cpu_seconds(p)) for n, p in self._pids.items()}
+            except FileNotFoundError:  # the run ended before the settling time
+                return
             time.sleep(max(0.0, stop_before - settle))
             try:
                 self.end = {n: (time.monotonic(), _cpu_seconds(p)) for n, p in self._pids.items()}
@@ -83,6 +87,7 @@ def run_case(
     domain: int,
     out: Path,
     record: bool = False,
+    rt_priority: int | None = None,
 ) -> dict[str, object]:
     scenario = load_scenario(
         find_scenario('constant_speed'),
@@ -93,6 +98,16 @@ def run_case(
             'plant.latency_log': str(out / f'timing-{executor}-{rate:g}-{lockstep}.npz'),
         },
     )
+    if rt_priority is not None:  # 0: every node on the default scheduler
+        scenario = dataclasses.replace(
+            scenario,
+            nodes=tuple(
+                dataclasses.replace(
+                    n, realtime_priority=(rt_priority or None) if n.realtime_priority else None
+                )
+                for n in scenario.nodes
+            ),
+        )
     env = dict(
         os.environ,
         ROS_DOMAIN_ID=str(domain),
@@ -185,6 +200,13 @@ def main() -> int:
     parser.add_argument('--executors', nargs='+', default=list(EXECUTORS), choices=EXECUTORS)
     parser.add_argument('--domain', type=int, default=140)
     parser.add_argument(
+        '--rt-priority',
+        type=int,
+        default=None,
+        help='SCHED_FIFO priority of the nodes the scenario runs real-time (plant, STR); '
+        '0 runs every node on the default scheduler; default: as the scenario says',
+    )
+    parser.add_argument(
         '--record-rates',
         type=float,
         nargs='*',
@@ -240,6 +262,7 @@ def main() -> int:
                 lockstep=False,
                 executor=executor,
                 domain=args.domain,
+                rt_priority=args.rt_priority,
                 out=out,
                 record=record,
             )
@@ -251,6 +274,7 @@ def main() -> int:
                 lockstep=False,
                 executor=args.executors[0],
                 domain=args.domain,
+                rt_priority=args.rt_priority,
                 out=out,
                 record=True,
             )
@@ -265,6 +289,7 @@ def main() -> int:
                 lockstep=True,
                 executor=executor,
                 domain=args.domain,
+                rt_priority=args.rt_priority,
                 out=out,
                 record=record,
             )

@@ -31,6 +31,7 @@ from flutter_bringup.scenario import (
     find_scenario,
     load_scenario,
 )
+from flutter_node_common.scheduling import REALTIME_PRIORITY_ENV
 
 if TYPE_CHECKING:
     from collections.abc import Callable
@@ -167,6 +168,8 @@ def _start(
         '--params-file',
         str(params_file),
     ]
+    if spec.realtime_priority is not None:
+        env = {**env, REALTIME_PRIORITY_ENV: str(spec.realtime_priority)}
     process = subprocess.Popen(
         command, stdout=log_file, stderr=subprocess.STDOUT, env=env, start_new_session=True
     )

@@ -27,6 +27,8 @@ class NodeSpec:
     package: str
     executable: str
     parameters: dict[str, Any] = field(default_factory=dict)
+    #: SCHED_FIFO priority (1..99) for the node's process, or None for the default scheduler.
+    realtime_priority: int | None = None
 
 
 @dataclass(frozen=True)
@@ -65,6 +67,16 @@ def find_scenario(name_or_path: str) -> Path:
     )
 
 
+def _realtime_priority(path: Path, name: str, value: Any) -> int | None:
+    if value is None:
+        return None
+    if isinstance(value, bool) or not isinstance(value, int) or not 1 <= value <= 99:
+        raise ScenarioError(
+            f'{path}: realtime_priority of {name!r} must be an integer 1..99, got {value!r}'
+        )
+    return value
+
+
 def load_scenario(path: Path, *, overrides: dict[str, Any] | None = None) -> Scenario:
     """Parse and validate a scenario file; ``overrides`` maps 'node.param' or 'key' to values."""
     text = path.read_text()
@@ -95,6 +107,7 @@ def load_scenario(path: Path, *, overrides: dict[str, Any] | None = None) -> Sce
                 package=spec['package'],
                 executable=spec['executable'],
                 parameters=dict(parameters),
+                realtime_priority=_realtime_priority(path, name, spec.get('realtime_priority')),
             )
         )
     try:

@@ -8,6 +8,7 @@ seed: 1
 namespace: /flutter
 nodes:
   plant:
+    realtime_priority: 80  # SCHED_FIFO: the control path before telemetry
     package: flutter_plant_node
     executable: plant
     parameters:
@@ -17,6 +18,7 @@ nodes:
       ramp_duration: 20.0
       ramp_start_time: 0.0
   str:
+    realtime_priority: 80  # SCHED_FIFO: the control path before telemetry
     package: flutter_str_node
     executable: str
     parameters:

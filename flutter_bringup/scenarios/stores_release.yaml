@@ -10,6 +10,7 @@ seed: 1
 namespace: /flutter
 nodes:
   plant:
+    realtime_priority: 80  # SCHED_FIFO: the control path before telemetry
     package: flutter_plant_node
     executable: plant
     parameters:
@@ -18,6 +19,7 @@ nodes:
       speed_ratio: 1.3
       loss_action: hold
   str:
+    realtime_priority: 80  # SCHED_FIFO: the control path before telemetry
     package: flutter_str_node
     executable: str
     parameters:

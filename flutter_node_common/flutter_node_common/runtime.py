@@ -5,6 +5,8 @@ from __future__ import annotations
 import faulthandler
 import os
 import signal
+import sys
+import threading
 from typing import TYPE_CHECKING
 
 import rclpy
@@ -14,31 +16,53 @@ from rclpy.executors import (
     MultiThreadedExecutor,
     SingleThreadedExecutor,
 )
+from rclpy.experimental import EventsExecutor
+
+from flutter_node_common.scheduling import apply_realtime_priority
 
 if TYPE_CHECKING:
     from collections.abc import Callable, Sequence
 
     from rclpy.node import Node
 
-__all__ = ['EXECUTORS', 'run_node']
+__all__ = ['EXECUTORS', 'make_executor', 'run_node', 'tear_down']
 
 SHUTDOWN_POLL_S = 0.2  # longest an idle node waits before it checks for shutdown
+TEARDOWN_TIMEOUT_S = 3.0  # longest the rclpy tear-down may take after the node closed
 
 #: Executors a node can spin with, chosen by the FLUTTER_EXECUTOR environment variable.
-#: rclpy.experimental.EventsExecutor is left out on purpose: in rclpy 7.1.6 (the Jazzy wheels)
-#: its timers never fired, and an STR node spun with it answered no sample at 91 % CPU and
-#: ignored SIGINT (measured; docs/performance.md).
-EXECUTORS = ('single_threaded', 'multi_threaded')
+#: The default is rclpy's EventsExecutor: on this project's benchmark it halved the CPU of
+#: every node and the loop's round trip against the SingleThreadedExecutor
+#: (docs/performance.md). It is marked experimental in rclpy 7.1.6; of what it offers, the
+#: nodes use only spin_once (its spin_until_future_complete spun at 100 % CPU here).
+EXECUTORS = ('events', 'single_threaded', 'multi_threaded')
 
 
-def _make_executor() -> Executor:
-    """The executor named by ``FLUTTER_EXECUTOR`` (default: single_threaded)."""
-    name = os.environ.get('FLUTTER_EXECUTOR', 'single_threaded')
+def make_executor() -> Executor:
+    """The executor named by ``FLUTTER_EXECUTOR`` (default: events)."""
+    name = os.environ.get('FLUTTER_EXECUTOR', EXECUTORS[0])
     if name == 'multi_threaded':
         return MultiThreadedExecutor()
+    if name == 'events':
+        return EventsExecutor()
     if name != 'single_threaded':
         raise ValueError(f'FLUTTER_EXECUTOR must be one of {", ".join(EXECUTORS)}, not {name!r}')
     return SingleThreadedExecutor()
+
+
+def _exit_if_stuck(exit_code: int, after_s: float) -> threading.Timer:
+    """Arm a timer that ends the process with ``exit_code`` if tear-down hangs."""
+
+    def end() -> None:
+        sys.stderr.write(f'node tear-down hung for {after_s:g} s: exiting\n')
+        sys.stdout.flush()
+        sys.stderr.flush()
+        os._exit(exit_code)
+
+    timer = threading.Timer(after_s, end)
+    timer.daemon = True
+    timer.start()
+    return timer
 
 
 def run_node(factory: Callable[[], Node], args: Sequence[str] | None = None) -> int:
@@ -51,11 +75,13 @@ def run_node(factory: Callable[[], Node], args: Sequence[str] | None = None) -> 
     # `kill -USR1 <pid>` prints every thread's stack to the log: the runner does it before
     # it kills a node that does not stop, so a hang leaves a trace.
     faulthandler.register(signal.SIGUSR1, all_threads=True)
+    apply_realtime_priority()  # before rclpy.init: the DDS threads inherit the policy
     rclpy.init(args=args)
     node = None
+    executor = None
     try:
         node = factory()
-        executor = _make_executor()
+        executor = make_executor()
         executor.add_node(node)
         # Not executor.spin(): a SIGINT that lands while the executor builds its wait set is
         # not seen until something else wakes it, and a node whose inputs have stopped (the
@@ -75,7 +101,26 @@ def run_node(factory: Callable[[], Node], args: Sequence[str] | None = None) -> 
         if node is not None:
             close = getattr(node, 'close', None)
             if close is not None:
-                close()
+                close()  # the node's own data (bags, logs) is safe from here on
+        exit_code = int(getattr(node, 'exit_code', 0)) if node is not None else 1
+        tear_down(node, executor, exit_code)
+    return exit_code
+
+
+def tear_down(node: Node | None, executor: Executor | None, exit_code: int) -> None:
+    """Stop the executor, destroy the node and shut rclpy down, within a bounded time.
+
+    Call it after the node's own data is safe (bags closed, logs written): rclpy 7.1.6 can
+    deadlock destroying a node's entities after its EventsExecutor stopped (seen here in
+    about 1 of 40 shutdowns), and the process then ends with ``exit_code`` after
+    ``TEARDOWN_TIMEOUT_S``.
+    """
+    watchdog = _exit_if_stuck(exit_code, TEARDOWN_TIMEOUT_S)
+    try:
+        if executor is not None:
+            executor.shutdown()
+        if node is not None:
             node.destroy_node()
+    finally:
         rclpy.try_shutdown()
-    return int(getattr(node, 'exit_code', 0)) if node is not None else 1
+        watchdog.cancel()

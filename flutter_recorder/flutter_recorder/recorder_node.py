@@ -34,13 +34,14 @@ import yaml
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
 from rclpy.clock import Clock, ClockType
 from rclpy.exceptions import ParameterUninitializedException
-from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.signals import SignalHandlerOptions
 
 from flutter_node_common.graph import MODAL_SENSOR, TOPICS, TopicSpec, qos_for
+from flutter_node_common.runtime import make_executor, tear_down
 
 from .errors import BagWriteError, RecorderError, UnknownTopicError, UnknownTypeError
 from .loss import LossReport
@@ -372,10 +373,11 @@ def main(args: list[str] | None = None) -> int:
     faulthandler.register(signal.SIGUSR1, all_threads=True)  # stacks to the log on demand
     rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.ALL)
     node: RecorderNode | None = None
+    executor = None
     code = 0
     try:
         node = RecorderNode()
-        executor = SingleThreadedExecutor()
+        executor = make_executor()
         executor.add_node(node)
         # Wake at least every 0.2 s: a signal that lands while the wait set is being built is
         # otherwise not seen until the next message, which may never come.
@@ -394,11 +396,11 @@ def main(args: list[str] | None = None) -> int:
     finally:
         if node is not None:
             try:
-                node.destroy_node()
+                node.close()  # the bag is finished before rclpy tears anything down
             except RecorderError as err:
                 print(f'recorder: error: {err}', file=sys.stderr)
                 code = 1
-        rclpy.try_shutdown()
+        tear_down(node, executor, code)
     return code
 
 
