@@ -9,33 +9,16 @@ import pytest
 from graph_harness import run_graph
 
 from flutter_core.full_order import design_model
+from flutter_core.full_order_study import design_lambda
 from flutter_msgs.msg import AileronCommand
 
 if TYPE_CHECKING:
     from pathlib import Path
 
 ACTUATOR_LIMIT = 0.1
-LAMBDA = 3.0  # lambda = lambda'/|b0| of docs/full-order-results.md
+LAMBDA = design_lambda()  # lambda = lambda'/|b0| of docs/full-order-results.md
 
-CONFIGURATIONS = [
-    pytest.param(1, id='configuration 1'),
-    # On our substitute model the STR does not hold configurations 2 and 3 at 1.3 Vf
-    # (docs/full-order-results.md); strict, so that a fix shows up as a failure to update.
-    pytest.param(
-        2,
-        id='configuration 2',
-        marks=pytest.mark.xfail(
-            strict=True, reason='STR diverges at 1.3 Vf on configuration 2 (known, documented)'
-        ),
-    ),
-    pytest.param(
-        3,
-        id='configuration 3',
-        marks=pytest.mark.xfail(
-            strict=True, reason='STR diverges at 1.3 Vf on configuration 3 (known, documented)'
-        ),
-    ),
-]
+CONFIGURATIONS = [pytest.param(k, id=f'configuration {k}') for k in (1, 2, 3)]
 
 
 @pytest.mark.timeout(240)

@@ -5,7 +5,8 @@
 # model is the second-order model identified from it at Vf (flutter_core.full_order.
 # design_model(1)); lambda = 3 (lambda' = 3 |b0|), the smallest value stable on the full
 # model at 0.9 and 1.0 Vf (docs/full-order-results.md). Configurations 2 and 3: override
-# plant.configuration and the design_* values (their STR diverges at 1.3 Vf, see the doc).
+# plant.configuration, design_* with flutter_core.full_order.design_model(k) and
+# lambda_prime = 3 |b0| (as tests/test_full_order_graph.py does); the STR holds all three.
 name: full_order_constant
 description: Full-order plant, configuration 1, constant 1.3 Vf (paper Figs. 5 and 6)
 duration: 60.0

@@ -37,6 +37,7 @@ from .aeroelastic import (
     FullOrderModel,
     TypicalSection,
     augmented_plant,
+    section_matrices,
 )
 from .aeroelastic import build_full_order_model as _build
 from .errors import ConfigurationError, NonFiniteInputError
@@ -52,6 +53,7 @@ __all__ = [
     "StoresConfigurationModel",
     "configuration_flutter_points",
     "design_model",
+    "flutter_mode_damping",
     "full_order_model",
     "identified_design",
     "released_model",
@@ -122,11 +124,13 @@ _CONFIG_2 = StoresConfigurationModel(
         "Lighter, more compact underwing stores plus a tip store ahead of the elastic "
         "axis. mu = 25 (tip store and launcher add mass: mu = m/(pi rho b^2) up); "
         "e = -0.15, x_theta = 0.05 (the forward tip store is a mass balance: centre of "
-        "mass 0.05 b closer to the elastic axis); r^2 = 0.25; sigma = 0.4; "
-        "omega_theta = 55 rad/s (less store pitch inertia than configuration 1). Highest "
-        "flutter speed and frequency."
+        "mass 0.05 b closer to the elastic axis); r^2 = 0.25; omega_theta = 55 rad/s (less "
+        "store pitch inertia than configuration 1); sigma = 0.55 (store pitch close to wing "
+        "bending, as in wing/store flutter). sigma sets the V-g slope: 0.55 is the smallest "
+        "value on a 0.05 grid with |zeta(1.3 Vf)| <= 2 x the paper's 0.066 "
+        "(docs/full-order-model.md, section 7). Highest flutter speed and frequency."
     ),
-    section=TypicalSection(mu=25.0, e=-0.15, r2=0.25, sigma=0.4, omega_theta=55.0),
+    section=TypicalSection(mu=25.0, e=-0.15, r2=0.25, sigma=0.55, omega_theta=55.0),
     released=3,
 )
 _CONFIG_3 = StoresConfigurationModel(
@@ -134,16 +138,18 @@ _CONFIG_3 = StoresConfigurationModel(
     name="configuration 2 without tip store",
     description=(
         "Configuration 2 with the tip store removed. mu 25 -> 20 (the store was 20 % of the "
-        "section mass); e -0.15 -> -0.10, x_theta 0.05 -> 0.10 (the forward mass balance "
-        "is gone, the centre of mass moves aft); sigma 0.40 -> 0.45 (the bending frequency "
-        "rises more than torsion: the tip carries most of the bending generalised mass); "
-        "r^2 kept at 0.25. omega_theta 55 -> 50 rad/s is NOT a consequence of removing "
-        "mass (Rayleigh: removing mass raises every natural frequency, and in a 2-DOF "
-        "section then also the flutter frequency). It stands for the change of the "
-        "critical torsion-type mode in the 10-mode aircraft model, and is needed to keep "
-        "the paper's statement that configuration 2 has the highest flutter frequency."
+        "section mass); e -0.15 -> -0.12, x_theta 0.05 -> 0.08 (the forward mass balance "
+        "is gone, the centre of mass moves aft; 0.08 is the largest x_theta on a 0.02 grid "
+        "whose three-sensor blend residual stays <= 0.2, see docs/full-order-model.md, "
+        "section 7); sigma 0.55 -> 0.60 (the bending frequency rises more than torsion: "
+        "the tip carries most of the bending generalised mass); r^2 kept at 0.25. "
+        "omega_theta 55 -> 50 rad/s is NOT a consequence of removing mass (Rayleigh: "
+        "removing mass raises every natural frequency, and in a 2-DOF section then also the "
+        "flutter frequency). It stands for the change of the critical torsion-type mode in "
+        "the 10-mode aircraft model, and is needed to keep the paper's statement that "
+        "configuration 2 has the highest flutter frequency."
     ),
-    section=TypicalSection(mu=20.0, e=-0.10, r2=0.25, sigma=0.45, omega_theta=50.0),
+    section=TypicalSection(mu=20.0, e=-0.12, r2=0.25, sigma=0.60, omega_theta=50.0),
 )
 
 #: The three configurations of Section III, keyed by number.
@@ -252,6 +258,23 @@ def design_model(configuration: int | StoresConfigurationModel) -> ArmaxModel:
 def configuration_flutter_points() -> dict[int, FlutterPoint]:
     """Flutter point of every configuration, keyed by number."""
     return {k: c.flutter for k, c in FULL_ORDER_CONFIGURATIONS.items()}
+
+
+def flutter_mode_damping(
+    configuration: int | StoresConfigurationModel, speed_ratio: float
+) -> tuple[float, float]:
+    """Damping ratio and frequency (rad/s) of the section mode with the largest real part.
+
+    Evaluated at ``V = speed_ratio * Vf``: the V-g characteristic of the bare section (no
+    actuator, filters or control). Above ``Vf`` this is the flutter mode; ``zeta < 0``
+    means it grows.
+    """
+    cfg = _configuration(configuration)
+    speed = float(speed_ratio) * cfg.flutter.speed
+    eig = np.linalg.eigvals(section_matrices(cfg.section, speed).a)
+    eig = eig[eig.imag > 0.0]
+    s = eig[np.argmax(eig.real)]
+    return float(-s.real / abs(s)), float(s.imag)
 
 
 class FullOrderPlant:
@@ -480,3 +503,21 @@ class FullOrderPlant:
         self._y = self._measure(n_w)
         self._index += 1
         return self._y
+
+    @property
+    def structure(self) -> dict[str, float]:
+        """Physical structural state at ``t``: plunge [m], pitch [rad], their rates, flap [rad].
+
+        Read from ``x_t`` (state order of :func:`~flutter_core.aeroelastic.section_matrices`,
+        ``[h/b, theta, d(h/b)/dt, dtheta/dt, z1, z2]``, then the actuator's flap angle
+        ``beta``); keys are the ``flutter_msgs/StructuralState`` field names.
+        """
+        x, b = self._x, self._full.section.semichord
+        return {
+            "plunge": float(b * x[0]),
+            "pitch_angle": float(x[1]),
+            "plunge_rate": float(b * x[2]),
+            "pitch_rate": float(x[3]),
+            "flap_deflection": float(x[6]),
+            "gust_velocity": float(self._g),
+        }

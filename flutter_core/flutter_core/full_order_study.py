@@ -25,6 +25,7 @@ import sys
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
+from typing import TextIO
 
 import numpy as np
 from numpy.typing import NDArray
@@ -37,6 +38,7 @@ from .full_order import (
     GUST_RMS_PER_UNIT_INTENSITY,
     FullOrderPlant,
     design_model,
+    flutter_mode_damping,
     full_order_model,
     identified_design,
 )
@@ -46,6 +48,7 @@ from .selftuner import ControllerMode, SelfTuningRegulator, StrConfig
 
 __all__ = [
     "CONTROLLERS",
+    "PAPER_FLUTTER_DAMPING",
     "SCENARIOS",
     "RunMetrics",
     "best_law_radius",
@@ -301,6 +304,24 @@ def _fmt(x: float, spec: str = ".4f") -> str:
     return "—" if not math.isfinite(x) else format(x, spec)
 
 
+#: The paper's only severity figure: its design model's pole s = 1.71 +/- 25.99j.
+PAPER_FLUTTER_DAMPING = -1.71 / math.hypot(1.71, 25.99)
+
+
+def _write_vg(out: TextIO) -> None:
+    """V-g table of the bare sections (damping ratio and frequency of the flutter mode)."""
+    ratios = (1.0, 1.1, 1.2, 1.3)
+    out.write("\n## V-g characteristics of the sections (ζ, ω in rad/s)\n\n| config |")
+    out.write("".join(f" {r:g} Vf |" for r in ratios) + "\n| --- |" + " --- |" * len(ratios))
+    out.write("\n")
+    for k in FULL_ORDER_CONFIGURATIONS:
+        cells = (flutter_mode_damping(k, r) for r in ratios)
+        out.write(f"| {k} |" + "".join(f" {z:+.3f}, {w:.1f} |" for z, w in cells) + "\n")
+    out.write(
+        f"\nPaper's design model (its only severity figure): ζ = {PAPER_FLUTTER_DAMPING:+.3f}.\n"
+    )
+
+
 def main(argv: list[str] | None = None) -> int:
     """Print the configuration table, the design models and the comparison tables."""
     del argv
@@ -316,6 +337,7 @@ def main(argv: list[str] | None = None) -> int:
             f"| {k} ({c.name}) | {f.speed:.2f} | {f.reduced_speed:.4f} | {f.frequency:.2f} | "
             f"{f.reduced_frequency:.4f} | {m.blend.relative_residual:.3f} |\n"
         )
+    _write_vg(out)
     out.write("\n## Design models identified at V = Vf\n\n")
     out.write(
         "| config | a1 | a2 | b0 | b1 | poles | full-model z_F | \\|Δz\\| | ζ | ω_n (rad/s) "

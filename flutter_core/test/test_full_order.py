@@ -22,11 +22,12 @@ from flutter_core.full_order import (
     FullOrderPlant,
     configuration_flutter_points,
     design_model,
+    flutter_mode_damping,
     full_order_model,
     identified_design,
     released_model,
 )
-from flutter_core.full_order_study import design_lambda, run
+from flutter_core.full_order_study import PAPER_FLUTTER_DAMPING, design_lambda, run
 from flutter_core.identification import flutter_mode_pole, identify_design_model
 from flutter_core.models import NOMINAL_DESIGN_MODEL, NoiseIntensities
 from flutter_core.selftuner import StrConfig
@@ -58,6 +59,27 @@ def test_tip_store_removal_directions() -> None:
     assert s3.mu < s2.mu
     assert s3.x_theta > s2.x_theta
     assert s3.sigma > s2.sigma
+
+
+@pytest.mark.parametrize("k", [2, 3])
+def test_configurations_2_and_3_flutter_comparably_to_the_paper(k: int) -> None:
+    """Our choice (docs/full-order-model.md, section 7): |zeta(1.3 Vf)| <= 2 x the paper's."""
+    zeta, _ = flutter_mode_damping(k, 1.3)
+    assert 2.0 * PAPER_FLUTTER_DAMPING <= zeta < 0.0
+
+
+@pytest.mark.parametrize("k", CONFIGS)
+def test_flutter_mode_damping_crosses_zero_at_vf(k: int) -> None:
+    zeta, omega = flutter_mode_damping(k, 1.0)
+    assert abs(zeta) < 1e-6
+    assert omega == pytest.approx(FULL_ORDER_CONFIGURATIONS[k].flutter.frequency, rel=1e-6)
+    assert flutter_mode_damping(k, 0.9)[0] > 0.0 > flutter_mode_damping(k, 1.1)[0]
+
+
+@pytest.mark.parametrize("k", CONFIGS)
+def test_sensor_blend_fits_a_second_order_mode(k: int) -> None:
+    """Our x_theta rule for configuration 3: blend residual <= 0.2 in every configuration."""
+    assert full_order_model(k).blend.relative_residual <= 0.2
 
 
 # --- identification -------------------------------------------------------------------------
@@ -202,18 +224,7 @@ def test_model_property_is_the_design_fit() -> None:
 
 
 # --- the paper's ramp protocol with the STR on the full-order plant ---------------------------
-_STR_FAILS = pytest.mark.xfail(
-    strict=True,
-    reason=(
-        "known result (docs/full-order-results.md): the second-order STR loses the "
-        "configuration 2/3 full-order plant during the hold at 1.3 Vf"
-    ),
-)
-
-
-@pytest.mark.parametrize(
-    "k", [1, pytest.param(2, marks=_STR_FAILS), pytest.param(3, marks=_STR_FAILS)]
-)
+@pytest.mark.parametrize("k", CONFIGS)
 def test_str_ramp_ends_stable_within_actuator_limit(k: int) -> None:
     m = run(k, "ramp 0.9->1.3 Vf", "STR", seed=0)
     assert m.stable
