@@ -3,7 +3,7 @@
 Runs the real node graph (plant, STR, supervisor; separate processes) with the scenario
 runner, once per executor, and prints percentiles. Usage (after ``. scripts/env.sh``):
 
-    python benchmarks/bench_loop.py                       # the full benchmark (~25 min)
+    python benchmarks/bench_loop.py                       # the full benchmark (~30 min)
     python benchmarks/bench_loop.py --rt-seconds 60 --khz-seconds 20   # a quick look
 
 Latency is the plant's own round trip: from publishing y_t to receiving the command that
@@ -75,7 +75,7 @@ def _percentiles(values_ms: np.ndarray) -> str:
     if values_ms.size == 0:
         return 'n/a'
     p50, p99, p999 = np.percentile(values_ms, [50, 99, 99.9])
-    return f'{p50:.3f} | {p99:.3f} | {p999:.3f} | {values_ms.max():.3f}'
+    return f'{p50:.3f} / {p99:.3f} / {p999:.3f} / {values_ms.max():.3f}'
 
 
 def run_case(
@@ -159,7 +159,15 @@ def _recorded_sensor_samples(bag_path: Path | None) -> int:
     )
 
 
-def _print_loop_row(label: str, executor: str, r: dict[str, object], record: bool) -> None:
+def _scheduling(rt_priority: int | None) -> str:
+    if rt_priority is None:
+        return 'as scenario (plant, str: FIFO 80)'
+    return 'default (CFS)' if rt_priority == 0 else f'plant, str: FIFO {rt_priority}'
+
+
+def _print_loop_row(
+    label: str, executor: str, scheduling: str, r: dict[str, object], record: bool
+) -> None:
     cpu = r['cpu']
     cpu_text = ' / '.join(
         f'{cpu.get(n, float("nan")):.1f}' for n in ('plant', 'str', 'supervisor', 'recorder')
@@ -167,7 +175,8 @@ def _print_loop_row(label: str, executor: str, r: dict[str, object], record: boo
     miss_pct = 100.0 * r['misses'] / max(1, r['samples'])
     lost = r['samples'] - r['recorded'] if record else 'n/a'
     print(
-        f'| {label} | {executor} | {r["samples"]} | {r["misses"]} ({miss_pct:.3f} %) | '
+        f'| {label} | {executor} | {scheduling} | {r["samples"]} | '
+        f'{r["misses"]} ({miss_pct:.3f} %) | '
         f'{_percentiles(r["latency_ms"])} | {_percentiles(r["period_error_ms"])} | '
         f'{cpu_text} | {lost} |',
         flush=True,
@@ -226,76 +235,76 @@ def main() -> int:
     with tempfile.TemporaryDirectory() as tmp:
         out = Path(tmp)
         print(
-            '\n| case | executor | samples | deadline misses | round trip p50 / p99 / p99.9 /'
-            ' max [ms] | timer error p50 / p99 / p99.9 / max [ms] | CPU % plant / str /'
-            ' supervisor / recorder | sensor samples lost by the recorder |'
+            '\n| case | executor | scheduling | samples | deadline misses | round trip p50 / p99'
+            ' / p99.9 / max [ms] | timer error p50 / p99 / p99.9 / max [ms] | CPU % plant / str'
+            ' / supervisor / recorder | sensor samples lost by the recorder |'
         )
-        print('|---|---|---|---|---|---|---|---|')
-        # The long 100 Hz run records every topic, as every real run does.
-        cases = [
+        print('|---|---|---|---|---|---|---|---|---|')
+        first = args.executors[0]
+        # (label, rate, seconds, executor, recorder on, rt priority override)
+        cases: list[tuple[str, float, float, str, bool, int | None]] = [
             (
                 f'100 Hz, {args.rt_seconds:g} s, recorder on',
                 100.0,
                 args.rt_seconds,
-                args.executors[0],
+                first,
                 True,
-            )
+                args.rt_priority,
+            ),
         ]
+        # Executors side by side, each on the default scheduler and (where it is offered)
+        # with the plant and the STR on SCHED_FIFO; the nodes refuse FIFO for the
+        # multi-threaded executor, which busy-waits.
+        grid = [(e, 0) for e in args.executors] + [
+            (e, args.rt_priority) for e in args.executors if e != 'multi_threaded'
+        ]
+        grid = list(dict.fromkeys(grid))
+        short = f'100 Hz, {args.rt_short_seconds:g} s, recorder on'
         cases += [
-            (
-                f'100 Hz, {args.rt_short_seconds:g} s, recorder on',
-                100.0,
-                args.rt_short_seconds,
-                e,
-                True,
-            )
-            for e in args.executors[1:]
+            (short, 100.0, args.rt_short_seconds, e, True, p)
+            for e, p in grid
+            if (e, p) != (first, args.rt_priority)  # the long run above
         ]
+        khz = f'1 kHz, {args.khz_seconds:g} s'
+        cases += [(khz, 1000.0, args.khz_seconds, e, False, p) for e, p in grid]
         cases += [
-            (f'1 kHz, {args.khz_seconds:g} s', 1000.0, args.khz_seconds, e, False)
-            for e in args.executors
+            (f'{rate:g} Hz, 20 s, recorder on', rate, 20.0, first, True, args.rt_priority)
+            for rate in args.record_rates
         ]
-        for label, rate, seconds, executor, record in cases:
+        for label, rate, seconds, executor, record, priority in cases:
             r = run_case(
                 rate=rate,
                 seconds=seconds,
                 lockstep=False,
                 executor=executor,
                 domain=args.domain,
-                rt_priority=args.rt_priority,
+                rt_priority=priority,
                 out=out,
                 record=record,
             )
-            _print_loop_row(label, executor, r, record)
-        for rate in args.record_rates:
-            r = run_case(
-                rate=rate,
-                seconds=20.0,
-                lockstep=False,
-                executor=args.executors[0],
-                domain=args.domain,
-                rt_priority=args.rt_priority,
-                out=out,
-                record=True,
-            )
-            _print_loop_row(f'{rate:g} Hz, 20 s, recorder on', args.executors[0], r, True)
-        print('\n| lockstep | executor | simulated [s] | steps | steps/s | real-time factor |')
-        print('|---|---|---|---|---|---|')
-        lockstep_cases = [(e, False) for e in args.executors] + [(args.executors[0], True)]
+            _print_loop_row(label, executor, _scheduling(priority), r, record)
+        print(
+            '\n| lockstep | executor | scheduling | simulated [s] | steps | steps/s |'
+            ' real-time factor |'
+        )
+        print('|---|---|---|---|---|---|---|')
+        lockstep_cases = [(e, False) for e in args.executors] + [(first, True)]
         for executor, record in lockstep_cases:
+            priority = 0 if executor == 'multi_threaded' else args.rt_priority
             r = run_case(
                 rate=100.0,
                 seconds=args.lockstep_seconds,
                 lockstep=True,
                 executor=executor,
                 domain=args.domain,
-                rt_priority=args.rt_priority,
+                rt_priority=priority,
                 out=out,
                 record=record,
             )
             label = '100 Hz, recorder on' if record else '100 Hz'
             print(
-                f'| {label} | {executor} | {args.lockstep_seconds:g} | {r["samples"]} | '
+                f'| {label} | {executor} | {_scheduling(priority)} | '
+                f'{args.lockstep_seconds:g} | {r["samples"]} | '
                 f'{r["steps_per_s"]:.0f} | {r["steps_per_s"] / 100.0:.1f}x |',
                 flush=True,
             )

@@ -15,6 +15,7 @@ seed: 1
 namespace: /flutter
 nodes:
   plant:
+    realtime_priority: 80  # SCHED_FIFO: the control path before telemetry
     package: flutter_plant_node
     executable: plant
     parameters:
@@ -23,6 +24,7 @@ nodes:
       speed_profile: constant
       speed_ratio: 1.3
   str:
+    realtime_priority: 80  # SCHED_FIFO: the control path before telemetry
     package: flutter_str_node
     executable: str
     parameters:

@@ -15,6 +15,7 @@ seed: 1
 namespace: /flutter
 nodes:
   plant:
+    realtime_priority: 80  # SCHED_FIFO: the control path before telemetry
     package: flutter_plant_node
     executable: plant
     parameters:
@@ -25,6 +26,7 @@ nodes:
       ramp_end_ratio: 1.3
       ramp_duration: 20.0
   str:
+    realtime_priority: 80  # SCHED_FIFO: the control path before telemetry
     package: flutter_str_node
     executable: str
     parameters:

@@ -18,14 +18,14 @@ from rclpy.executors import (
 )
 from rclpy.experimental import EventsExecutor
 
-from flutter_node_common.scheduling import apply_realtime_priority
+from flutter_node_common.scheduling import REALTIME_PRIORITY_ENV, apply_realtime_priority
 
 if TYPE_CHECKING:
     from collections.abc import Callable, Sequence
 
     from rclpy.node import Node
 
-__all__ = ['EXECUTORS', 'make_executor', 'run_node', 'tear_down']
+__all__ = ['EXECUTORS', 'executor_name', 'make_executor', 'run_node', 'tear_down']
 
 SHUTDOWN_POLL_S = 0.2  # longest an idle node waits before it checks for shutdown
 TEARDOWN_TIMEOUT_S = 3.0  # longest the rclpy tear-down may take after the node closed
@@ -38,16 +38,34 @@ TEARDOWN_TIMEOUT_S = 3.0  # longest the rclpy tear-down may take after the node 
 EXECUTORS = ('events', 'single_threaded', 'multi_threaded')
 
 
-def make_executor() -> Executor:
+def executor_name() -> str:
     """The executor named by ``FLUTTER_EXECUTOR`` (default: events)."""
     name = os.environ.get('FLUTTER_EXECUTOR', EXECUTORS[0])
+    if name not in EXECUTORS:
+        raise ValueError(f'FLUTTER_EXECUTOR must be one of {", ".join(EXECUTORS)}, not {name!r}')
+    return name
+
+
+def make_executor() -> Executor:
+    """A new executor of the kind ``FLUTTER_EXECUTOR`` names."""
+    name = executor_name()
     if name == 'multi_threaded':
         return MultiThreadedExecutor()
     if name == 'events':
         return EventsExecutor()
-    if name != 'single_threaded':
-        raise ValueError(f'FLUTTER_EXECUTOR must be one of {", ".join(EXECUTORS)}, not {name!r}')
     return SingleThreadedExecutor()
+
+
+def _apply_scheduling() -> None:
+    if executor_name() == 'multi_threaded' and os.environ.get(REALTIME_PRIORITY_ENV):
+        # Its worker threads busy-wait for ready callbacks: under SCHED_FIFO the plant and the
+        # STR took 95 % of a core each and the run stalled (measured, docs/performance.md).
+        sys.stderr.write(
+            f'{REALTIME_PRIORITY_ENV} ignored: the multi-threaded executor busy-waits and '
+            'would starve the machine under SCHED_FIFO\n'
+        )
+        return
+    apply_realtime_priority()
 
 
 def _exit_if_stuck(exit_code: int, after_s: float) -> threading.Timer:
@@ -75,7 +93,7 @@ def run_node(factory: Callable[[], Node], args: Sequence[str] | None = None) -> 
     # `kill -USR1 <pid>` prints every thread's stack to the log: the runner does it before
     # it kills a node that does not stop, so a hang leaves a trace.
     faulthandler.register(signal.SIGUSR1, all_threads=True)
-    apply_realtime_priority()  # before rclpy.init: the DDS threads inherit the policy
+    _apply_scheduling()  # before rclpy.init: the DDS threads inherit the policy
     rclpy.init(args=args)
     node = None
     executor = None
