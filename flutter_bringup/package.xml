@@ -7,6 +7,8 @@
   <maintainer email="maintainers@flutter-str.dev">flutter-str maintainers</maintainer>
   <license>Apache-2.0</license>
 
+  <exec_depend>flutter_core</exec_depend>
+  <exec_depend>flutter_analysis</exec_depend>
   <exec_depend>flutter_node_common</exec_depend>
   <exec_depend>flutter_plant_node</exec_depend>
   <exec_depend>flutter_str_node</exec_depend>

@@ -25,6 +25,7 @@ setup(
     entry_points={
         'console_scripts': [
             'run_scenario = flutter_bringup.runner:main',
+            'full_order_campaign = flutter_bringup.full_order_campaign:main',
         ],
     },
 )

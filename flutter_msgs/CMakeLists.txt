@@ -15,6 +15,7 @@ rosidl_generate_interfaces(${PROJECT_NAME}
   "msg/SupervisorEvent.msg"
   "msg/SupervisorStatus.msg"
   "msg/PlantStatus.msg"
+  "msg/StructuralState.msg"
   "srv/ReleaseStores.srv"
   "srv/SetControllerMode.srv"
   DEPENDENCIES builtin_interfaces std_msgs

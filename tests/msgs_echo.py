@@ -23,6 +23,7 @@ MESSAGE_TYPES = (
     'StoresReleaseEvent',
     'SupervisorEvent',
     'PlantStatus',
+    'StructuralState',
 )
 QOS = QoSProfile(
     depth=10, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE

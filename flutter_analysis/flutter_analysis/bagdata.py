@@ -6,6 +6,9 @@ or STR-state topic. Where a topic has no message for a sample the row holds NaN 
 ``-1`` (modes, stores) or ``False`` (flags). Flight-condition fields are forward-filled from
 the ``sample_index`` of each ``FlightCondition`` message (and back-filled before the first).
 
+The full-order plant's ``StructuralState`` (pitch, plunge, flap, gust) is in
+:attr:`RunData.structure` when the bag has it (``None`` otherwise, e.g. the reduced model).
+
 Topics are found by message type, so any namespace works.
 """
 
@@ -33,7 +36,16 @@ if TYPE_CHECKING:
     from numpy.typing import NDArray
     from rosbags.typesys.store import Typestore
 
-__all__ = ['MODE_NAMES', 'Event', 'RunData', 'SequenceGap', 'load_run', 'release_restarts']
+__all__ = [
+    'MODE_NAMES',
+    'STRUCTURE_FIELDS',
+    'Event',
+    'RunData',
+    'SequenceGap',
+    'StructuralData',
+    'load_run',
+    'release_restarts',
+]
 
 SENSOR = 'flutter_msgs/msg/ModalSensorSample'
 COMMAND = 'flutter_msgs/msg/AileronCommand'
@@ -42,7 +54,8 @@ CONDITION = 'flutter_msgs/msg/FlightCondition'
 STATUS = 'flutter_msgs/msg/PlantStatus'
 RELEASE = 'flutter_msgs/msg/StoresReleaseEvent'
 SUPERVISOR = 'flutter_msgs/msg/SupervisorEvent'
-_WANTED = (SENSOR, COMMAND, STATE, CONDITION, STATUS, RELEASE, SUPERVISOR)
+STRUCTURE = 'flutter_msgs/msg/StructuralState'
+_WANTED = (SENSOR, COMMAND, STATE, CONDITION, STATUS, RELEASE, SUPERVISOR, STRUCTURE)
 
 #: ``AileronCommand.mode`` / ``StrState.mode`` values.
 MODE_NAMES: dict[int, str] = {0: 'open loop', 1: 'fixed gain', 2: 'adaptive'}
@@ -63,6 +76,20 @@ class SequenceGap(NamedTuple):
 
     first: int
     count: int
+
+
+class StructuralData(NamedTuple):
+    """``StructuralState`` by sample row (NaN where a sample has no message)."""
+
+    pitch_angle: NDArray[np.float64]  # theta [rad], nose up
+    pitch_rate: NDArray[np.float64]  # [rad/s]
+    plunge: NDArray[np.float64]  # h [m], down
+    plunge_rate: NDArray[np.float64]  # [m/s], down
+    flap_deflection: NDArray[np.float64]  # beta after the actuator [rad], trailing edge down
+    gust_velocity: NDArray[np.float64]  # w_g [m/s], up
+
+
+STRUCTURE_FIELDS: tuple[str, ...] = StructuralData._fields
 
 
 @dataclass(frozen=True)
@@ -114,6 +141,8 @@ class RunData:
         The file they came from (``None``: defaults only).
     paths : RunPaths
         Where the run lives.
+    structure : StructuralData or None
+        The full-order plant's structural state (``None``: no ``StructuralState`` recorded).
     """
 
     sample: NDArray[np.int64]
@@ -145,6 +174,7 @@ class RunData:
     str_parameters: dict[str, Any]
     str_parameters_file: Path | None
     paths: RunPaths
+    structure: StructuralData | None = None
 
     @property
     def n(self) -> int:
@@ -412,6 +442,16 @@ def load_run(path: Path | str, *, store: Typestore | None = None) -> RunData:
         str_parameters=load_parameters_file(params_file),
         str_parameters_file=params_file,
         paths=paths,
+        structure=_structure(n, first, columns.get(STRUCTURE, {})),
+    )
+
+
+def _structure(n: int, first: int, cols: dict[str, NDArray[Any]]) -> StructuralData | None:
+    if not cols:
+        return None
+    index = cols['sample_index'].astype(np.int64) - first
+    return StructuralData(
+        *(_fill(n, index, cols[name].astype(float), math.nan) for name in STRUCTURE_FIELDS)
     )
 
 

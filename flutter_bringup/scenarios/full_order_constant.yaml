@@ -1,5 +1,8 @@
 # Full-order validation (paper Section III, Figs. 5 and 6): constant 1.3 Vf, configuration 1.
-# The supervisor switches the STR to adaptive at once (V >= Vf). Open loop (Fig. 4): --set str.mode=open_loop --set supervisor.adaptive_onset_speed_ratio=0.
+# The STR adapts from the first sample, as in the study (docs/full-order-results.md): at
+# 1.3 Vf the fixed law designed at Vf is unstable (spectral radius 1.15 on configuration 1), and starting on it
+# until the supervisor's switch at sample 50 let y grow to 0.23 g rms and saturate the STR
+# into divergence (configurations 1 and 3). Open loop (Fig. 4): full_order_open_loop.yaml.
 # The plant is the typical section with unsteady aerodynamics, actuator, sensor roll-off,
 # washout and the blended flutter-mode sensor (docs/full-order-model.md). The STR's design
 # model is the second-order model identified from it at Vf (flutter_core.full_order.
@@ -28,7 +31,7 @@ nodes:
     package: flutter_str_node
     executable: str
     parameters:
-      mode: fixed_gain
+      mode: adaptive
       design_a1: -1.9354307062615919
       design_a2: 1.0031580454938247
       design_b0: 0.24380920979997142

@@ -6,7 +6,8 @@ convention.
 
 QoS rationale:
 
-* control loop (sensor, command, supervisor status) and telemetry (STR state, plant status):
+* control loop (sensor, command, supervisor status) and telemetry (STR state, plant status,
+  structural state):
   RELIABLE, VOLATILE, KEEP_ALL. Every sample matters to the lockstep plant, the recorder and
   re-drive. A KEEP_LAST writer overwrites what a slow reader (the recorder under load) has
   not acknowledged yet, and those samples are lost to it; KEEP_ALL writers keep them until
@@ -38,6 +39,7 @@ __all__ = [
     'RELEASE_STORES_SERVICE',
     'SET_CONTROLLER_MODE_SERVICE',
     'STORES_RELEASE',
+    'STRUCTURAL_STATE',
     'STR_STATE',
     'SUPERVISOR_EVENTS',
     'SUPERVISOR_STATUS',
@@ -106,6 +108,13 @@ PLANT_STATUS = TopicSpec(
     QosClass.TELEMETRY,
     '1 Hz and on every deadline miss',
 )
+# Full-order plant only (the reduced model has no structural state).
+STRUCTURAL_STATE = TopicSpec(
+    'structural_state',
+    'flutter_msgs/msg/StructuralState',
+    QosClass.TELEMETRY,
+    'one per sensor sample (full-order plant only)',
+)
 STORES_RELEASE = TopicSpec(
     'stores_release', 'flutter_msgs/msg/StoresReleaseEvent', QosClass.STATE, 'event'
 )
@@ -131,6 +140,7 @@ TOPICS: tuple[TopicSpec, ...] = (
     STR_STATE,
     FLIGHT_CONDITION,
     PLANT_STATUS,
+    STRUCTURAL_STATE,
     STORES_RELEASE,
     SUPERVISOR_EVENTS,
     SUPERVISOR_STATUS,

@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import time
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 import rclpy
@@ -36,6 +37,7 @@ from flutter_msgs.msg import (
     ModalSensorSample,
     PlantStatus,
     StoresReleaseEvent,
+    StructuralState,
     SupervisorStatus,
 )
 from flutter_msgs.msg import FlightCondition as FlightConditionMsg
@@ -47,12 +49,16 @@ from flutter_node_common.graph import (
     MODAL_SENSOR,
     PLANT_STATUS,
     STORES_RELEASE,
+    STRUCTURAL_STATE,
     SUPERVISOR_STATUS,
     qos_for,
 )
 from flutter_node_common.parameters import declare, float_range, int_range
 from flutter_node_common.runtime import run_node
 from flutter_plant_node.loop_timing import CommandLatch, LossAction
+
+if TYPE_CHECKING:
+    from builtin_interfaces.msg import Time as TimeMsg
 
 __all__ = ['PlantNode', 'main']
 
@@ -120,6 +126,12 @@ class PlantNode(Node):
         )
         self._status_pub = self.create_publisher(
             PlantStatus, PLANT_STATUS.name, qos_for(PLANT_STATUS)
+        )
+        # Full order only: the reduced (modal) model has no pitch, and its loop is benchmarked.
+        self._structure_pub = (
+            self.create_publisher(StructuralState, STRUCTURAL_STATE.name, qos_for(STRUCTURAL_STATE))
+            if isinstance(self._plant, FullOrderPlant)
+            else None
         )
         self._clock_pub = (
             self.create_publisher(ClockMsg, CLOCK_TOPIC.name, qos_for(CLOCK_TOPIC))
@@ -478,6 +490,14 @@ class PlantNode(Node):
         self._sensor_pub.publish(msg)
         if self._clock_pub is not None:  # after the sample: the STR must not wait for it
             self._clock_pub.publish(ClockMsg(clock=stamp))
+        if self._structure_pub is not None:  # truth for analysis, last: off the loop's path
+            self._publish_structure(stamp)
+
+    def _publish_structure(self, stamp: TimeMsg) -> None:
+        msg = StructuralState(sample_index=self._index, **self._plant.structure)
+        msg.header.stamp = stamp
+        msg.header.frame_id = 'typical_section'
+        self._structure_pub.publish(msg)
 
     def _stamp(self):
         if self._params['lockstep']:
