@@ -54,6 +54,7 @@ from flutter_node_common.graph import (
     qos_for,
 )
 from flutter_node_common.parameters import declare, float_range, int_range
+from flutter_node_common.publishing import GuardedPublisher
 from flutter_node_common.runtime import run_node
 from flutter_plant_node.loop_timing import CommandLatch, LossAction
 
@@ -118,8 +119,9 @@ class PlantNode(Node):
         self._publish_ns: dict[int, int] = {}
         self._tick_ns: list[int] = []
 
-        self._sensor_pub = self.create_publisher(
-            ModalSensorSample, MODAL_SENSOR.name, qos_for(MODAL_SENSOR)
+        self._sensor_pub = GuardedPublisher(
+            self.create_publisher(ModalSensorSample, MODAL_SENSOR.name, qos_for(MODAL_SENSOR)),
+            self.get_logger(),
         )
         self._condition_pub = self.create_publisher(
             FlightConditionMsg, FLIGHT_CONDITION.name, qos_for(FLIGHT_CONDITION)
@@ -591,7 +593,8 @@ class PlantNode(Node):
         self._publish_status()
         self.get_logger().info(
             f'finished {self._index + 1} samples; deadline misses {self._latch.deadline_misses}, '
-            f'late commands {self._latch.late_commands}'
+            f'late commands {self._latch.late_commands}, '
+            f'failed sensor writes {self._sensor_pub.failures}'
         )
         rclpy.try_shutdown()
 

@@ -37,6 +37,7 @@ from flutter_node_common.graph import (
     qos_for,
 )
 from flutter_node_common.parameters import declare, float_range
+from flutter_node_common.publishing import GuardedPublisher
 from flutter_node_common.runtime import run_node
 
 if TYPE_CHECKING:
@@ -101,10 +102,15 @@ class StrNode(Node):
         self._pending_release: int | None = None
         self._late_events = 0
 
-        self._command_pub = self.create_publisher(
-            AileronCommand, AILERON_COMMAND.name, qos_for(AILERON_COMMAND)
+        # A failed write is counted and logged, and the next sample is served (publishing.py).
+        self._command_pub = GuardedPublisher(
+            self.create_publisher(AileronCommand, AILERON_COMMAND.name, qos_for(AILERON_COMMAND)),
+            self.get_logger(),
         )
-        self._state_pub = self.create_publisher(StrState, STR_STATE.name, qos_for(STR_STATE))
+        self._state_pub = GuardedPublisher(
+            self.create_publisher(StrState, STR_STATE.name, qos_for(STR_STATE)),
+            self.get_logger(),
+        )
         self.create_subscription(
             ModalSensorSample, MODAL_SENSOR.name, self._on_sample, qos_for(MODAL_SENSOR)
         )

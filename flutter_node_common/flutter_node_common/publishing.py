@@ -1,0 +1,47 @@
+"""Publishing on the control path: a failed write is counted and logged, never raised.
+
+The control and telemetry topics are RELIABLE KEEP_ALL (no sample silently lost). When a
+reader falls behind, Fast DDS blocks the writer for up to its max_blocking_time (100 ms) and
+then fails the write: rclpy raises an RCLError ("cannot publish data"). Seen here at 1 kHz
+with the supervisor starved by the SCHED_FIFO control path: the exception ended the plant.
+A sensor or a controller must go on with the next sample instead; the lost sample then shows
+up where it matters, as a deadline miss at the plant and as a sequence gap in the bag.
+"""
+
+from __future__ import annotations
+
+from typing import TYPE_CHECKING, Any
+
+if TYPE_CHECKING:
+    from rclpy.impl.rcutils_logger import RcutilsLogger
+    from rclpy.publisher import Publisher
+
+__all__ = ['GuardedPublisher']
+
+
+class GuardedPublisher:
+    """Wraps a publisher: ``publish`` returns False on a failed write and counts it."""
+
+    def __init__(self, publisher: Publisher, logger: RcutilsLogger) -> None:
+        self._publisher = publisher
+        self._logger = logger
+        self.failures = 0
+
+    @property
+    def topic_name(self) -> str:
+        return self._publisher.topic_name
+
+    def get_subscription_count(self) -> int:
+        return self._publisher.get_subscription_count()
+
+    def publish(self, msg: Any) -> bool:
+        try:
+            self._publisher.publish(msg)
+        except RuntimeError as error:  # rclpy's RCLError derives from RuntimeError
+            self.failures += 1
+            self._logger.error(
+                f'{self.topic_name}: write failed ({self.failures} so far): {error}',
+                throttle_duration_sec=1.0,
+            )
+            return False
+        return True
