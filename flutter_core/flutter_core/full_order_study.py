@@ -1,7 +1,7 @@
 """Comparison study on the full-order plant (paper Section III validation).
 
 ``python -m flutter_core.full_order_study`` prints, per stores configuration and scenario, a
-Markdown table with four controllers on the same noise seeds:
+Markdown table with five controllers on the same noise seeds:
 
 * ``open loop`` -- ``u = 0``;
 * ``fixed GMV`` -- the constant-gain GMV law (2.11) designed on the second-order model
@@ -9,6 +9,10 @@ Markdown table with four controllers on the same noise seeds:
 * ``STR`` -- :class:`~flutter_core.selftuner.SelfTuningRegulator` with that design model:
   fixed gains until ``V = Vf`` (ramp: t = 5 s), adaptive from then on (constant-speed
   scenario: adaptive from t = 0), the paper's protocol;
+* ``indirect adaptive (RML + GMV)`` -- :class:`~flutter_core.indirect.IndirectAdaptiveGmv`:
+  online RML estimate of ``A, B, C`` and the GMV law redesigned from it (the paper's
+  comparison with an on-line maximum-likelihood design), same configuration and the same
+  fixed-then-adaptive protocol as the STR;
 * ``LQG (full model)`` -- the reference with full knowledge: steady-state Kalman filter and
   LQR on the full-order model (:func:`scipy.linalg.solve_discrete_are`), scheduled on the
   true ``V/Vf`` (designs on a 0.01 grid, nearest used).
@@ -43,6 +47,7 @@ from .full_order import (
     identified_design,
 )
 from .gmv import GmvDesign
+from .indirect import IndirectAdaptiveGmv
 from .models import DEFAULT_NOISE, ArmaxModel
 from .selftuner import ControllerMode, SelfTuningRegulator, StrConfig
 
@@ -68,7 +73,8 @@ SCENARIOS: dict[str, tuple[float, Callable[[float], float], float]] = {
     # fixed GMV law still stabilises the full-order loop; V = Vf at t = 20/3 s.
     "ramp 0.9->1.2 Vf": (40.0, functools.partial(ramp_speed_ratio, end=1.2), 20.0 / 3.0),
 }
-CONTROLLERS = ("open loop", "fixed GMV", "STR", "LQG (full model)")
+INDIRECT = "indirect adaptive (RML + GMV)"
+CONTROLLERS = ("open loop", "fixed GMV", "STR", INDIRECT, "LQG (full model)")
 ACTUATOR_LIMIT = 0.1
 SEEDS = (0, 1, 2)
 _LAMBDA_GRID = tuple(np.round(np.arange(1.0, 10.01, 0.5), 2))
@@ -259,13 +265,15 @@ def run(
     dt = plant.dt
     steps = round(duration / dt)
     cfg = StrConfig(design_model=dm, lambda_prime=lam * abs(dm.b0), actuator_limit=ACTUATOR_LIMIT)
-    str_ctrl: SelfTuningRegulator | None = None
+    str_ctrl: SelfTuningRegulator | IndirectAdaptiveGmv | None = None
     lqg: _Lqg | None = None
-    if controller in ("fixed GMV", "STR"):
-        first = ControllerMode.FIXED_GAIN
-        if controller == "STR" and t_on == 0.0:
-            first = ControllerMode.ADAPTIVE
-        str_ctrl = SelfTuningRegulator(cfg, mode=first)
+    adaptive = controller in ("STR", INDIRECT)
+    if controller in ("fixed GMV", "STR", INDIRECT):
+        first = ControllerMode.ADAPTIVE if adaptive and t_on == 0.0 else ControllerMode.FIXED_GAIN
+        if controller == INDIRECT:
+            str_ctrl = IndirectAdaptiveGmv(cfg, mode=first)
+        else:
+            str_ctrl = SelfTuningRegulator(cfg, mode=first)
     elif controller == "LQG (full model)":
         w = DEFAULT_NOISE.sensor / dt
         lqg = _Lqg(configuration, w, GUST_RMS_PER_UNIT_INTENSITY * math.sqrt(DEFAULT_NOISE.gust))
@@ -285,7 +293,7 @@ def run(
             diverged_at = i
             break
         if str_ctrl is not None:
-            if controller == "STR" and i == i_on and i_on > 0:
+            if adaptive and i == i_on and i_on > 0:
                 str_ctrl.set_mode(ControllerMode.ADAPTIVE)
             s = str_ctrl.step(yi)
             ui, si = s.u_applied, s.saturated
