@@ -161,8 +161,10 @@ def _recorded_sensor_samples(bag_path: Path | None) -> int:
 
 def _scheduling(rt_priority: int | None) -> str:
     if rt_priority is None:
-        return 'as scenario (plant, str: FIFO 80)'
-    return 'default (CFS)' if rt_priority == 0 else f'plant, str: FIFO {rt_priority}'
+        return 'as scenario (FIFO: plant, str 80, supervisor 70)'
+    if rt_priority == 0:
+        return 'default (CFS)'
+    return f'FIFO {rt_priority} for the real-time nodes'
 
 
 def _print_loop_row(
@@ -212,7 +214,8 @@ def main() -> int:
         '--rt-priority',
         type=int,
         default=None,
-        help='SCHED_FIFO priority of the nodes the scenario runs real-time (plant, STR); '
+        help='SCHED_FIFO priority of the nodes the scenario runs real-time (plant, STR, '
+        'supervisor); '
         '0 runs every node on the default scheduler; default: as the scenario says',
     )
     parser.add_argument(
@@ -290,7 +293,7 @@ def main() -> int:
         print('|---|---|---|---|---|---|---|')
         lockstep_cases = [(e, False) for e in args.executors] + [(first, True)]
         for executor, record in lockstep_cases:
-            priority = 0 if executor == 'multi_threaded' else args.rt_priority
+            priority = 0  # the runner starts lockstep runs without SCHED_FIFO
             r = run_case(
                 rate=100.0,
                 seconds=args.lockstep_seconds,

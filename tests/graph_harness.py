@@ -45,6 +45,9 @@ if TYPE_CHECKING:
 __all__ = ['GraphRun', 'run_graph']
 
 OBSERVER_DEPTH = 10000
+DRAIN_QUIET_S = 0.5  # no new message for this long: the observer has caught up
+DRAIN_MAX_S = 15.0
+OBSERVER_SETTLE_S = 1.0
 
 _WATCHED = (
     (MODAL_SENSOR, ModalSensorSample),
@@ -68,6 +71,23 @@ class GraphRun:
         return self.messages[topic]
 
 
+def _drain(messages: dict[str, list[Any]], lock: threading.Lock) -> None:
+    """Wait until the observer has taken what its DDS readers hold (at most DRAIN_MAX_S).
+
+    A lockstep run outpaces this Python observer: at the end, hundreds of samples can still
+    sit in its readers' queues (seen: 665 of 2001 commands taken when the run ended).
+    """
+    deadline = time.monotonic() + DRAIN_MAX_S
+    last = -1
+    while time.monotonic() < deadline:
+        with lock:
+            count = sum(len(v) for v in messages.values())
+        if count == last:
+            return
+        last = count
+        time.sleep(DRAIN_QUIET_S)
+
+
 def run_graph(
     scenario: str,
     *,
@@ -86,6 +106,10 @@ def run_graph(
         loaded.node(n) is not None and (record or n != 'recorder') for n in SENSOR_SUBSCRIBERS
     )
     overrides.setdefault('plant.wait_for_subscribers', subscribers + 1)  # + the observer
+    # The observer is no lockstep gate: nothing waits for the graph's other writers (the STR's
+    # commands) to match it, and a lockstep run is past sample 1000 within a second. Seen:
+    # 665 of 2001 commands observed. One second of settling lets its discovery finish.
+    overrides.setdefault('plant.startup_settle', OBSERVER_SETTLE_S)
     loaded = load_scenario(find_scenario(scenario), overrides=overrides)
 
     context = Context()
@@ -123,7 +147,7 @@ def run_graph(
             echo=True,
             on_started=(lambda nodes: on_started(nodes, node, messages)) if on_started else None,
         )
-        time.sleep(0.2)
+        _drain(messages, lock)
     finally:
         stop.set()
         spinner.join(timeout=5)

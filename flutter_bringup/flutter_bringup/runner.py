@@ -140,6 +140,19 @@ def node_parameters(
     return parameters
 
 
+def node_environment(scenario: Scenario, spec: NodeSpec, env: dict[str, str]) -> dict[str, str]:
+    """The environment of one node's process: ``env`` plus its real-time priority, if any.
+
+    SCHED_FIFO serves deadlines. A lockstep run has none and takes all the CPU it can get:
+    there FIFO would only starve the nodes left on the default scheduler (seen: with the
+    supervisor on FIFO too, the recorder lost 1042 of 1201 samples of a lockstep run).
+    """
+    env = {k: v for k, v in env.items() if k != REALTIME_PRIORITY_ENV}
+    if spec.realtime_priority is not None and not scenario.lockstep:
+        env[REALTIME_PRIORITY_ENV] = str(spec.realtime_priority)
+    return env
+
+
 def _start(
     scenario: Scenario,
     spec: NodeSpec,
@@ -168,8 +181,7 @@ def _start(
         '--params-file',
         str(params_file),
     ]
-    if spec.realtime_priority is not None:
-        env = {**env, REALTIME_PRIORITY_ENV: str(spec.realtime_priority)}
+    env = node_environment(scenario, spec, env)
     process = subprocess.Popen(
         command, stdout=log_file, stderr=subprocess.STDOUT, env=env, start_new_session=True
     )

@@ -6,7 +6,9 @@ from pathlib import Path
 
 import pytest
 
+from flutter_bringup.runner import node_environment
 from flutter_bringup.scenario import ScenarioError, load_scenario
+from flutter_node_common.scheduling import REALTIME_PRIORITY_ENV
 
 SCENARIOS = sorted((Path(__file__).resolve().parents[1] / 'scenarios').glob('*.yaml'))
 
@@ -48,3 +50,13 @@ def test_a_bad_realtime_priority_is_refused(tmp_path: Path, value: str) -> None:
 def test_an_override_of_an_unknown_node_is_refused(tmp_path: Path) -> None:
     with pytest.raises(ScenarioError, match='no node'):
         load_scenario(_write(tmp_path, ''), overrides={'pilot.gain': 1.0})
+
+
+@pytest.mark.parametrize('lockstep', [False, True])
+def test_realtime_priority_reaches_the_node_only_in_real_time(
+    tmp_path: Path, lockstep: bool
+) -> None:
+    extra = f'    realtime_priority: 80\nlockstep: {str(lockstep).lower()}'
+    scenario = load_scenario(_write(tmp_path, extra))
+    env = node_environment(scenario, scenario.node('plant'), {REALTIME_PRIORITY_ENV: '5'})
+    assert env.get(REALTIME_PRIORITY_ENV) == (None if lockstep else '80')

@@ -63,7 +63,6 @@ if TYPE_CHECKING:
 
 __all__ = ['PlantNode', 'main']
 
-STARTUP_SETTLE_S = 0.3  # wall time between seeing all subscribers and sending sample 0
 
 _STORES_TO_MSG = {
     StoresConfiguration.CARRIED: FlightConditionMsg.STORES_CARRIED,
@@ -332,6 +331,15 @@ class PlantNode(Node):
                 value_range=int_range(0, 100),
                 **ro,
             ),
+            'startup_settle': declare(
+                self,
+                'startup_settle',
+                0.3,
+                'Wall time between seeing all subscribers and sending sample 0: lets the '
+                'discovery of the other topics settle [s]',
+                value_range=float_range(0.0, 10.0),
+                **ro,
+            ),
             'startup_timeout': declare(
                 self,
                 'startup_timeout',
@@ -388,7 +396,7 @@ class PlantNode(Node):
             # Matching is seen here before the far side has matched too: let discovery settle,
             # or sample 0 may reach a reader that does not know this writer yet.
             self._ready_since = self._ready_since or now
-            if now - self._ready_since < STARTUP_SETTLE_S:
+            if now - self._ready_since < self._params['startup_settle']:
                 return
         if not ready:
             self.get_logger().warning(
