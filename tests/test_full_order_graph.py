@@ -8,15 +8,13 @@ import numpy as np
 import pytest
 from graph_harness import run_graph
 
-from flutter_core.full_order import design_model
-from flutter_core.full_order_study import design_lambda
+from flutter_bringup.full_order_campaign import configuration_overrides
 from flutter_msgs.msg import AileronCommand
 
 if TYPE_CHECKING:
     from pathlib import Path
 
 ACTUATOR_LIMIT = 0.1
-LAMBDA = design_lambda()  # lambda = lambda'/|b0| of docs/full-order-results.md
 
 CONFIGURATIONS = [pytest.param(k, id=f'configuration {k}') for k in (1, 2, 3)]
 
@@ -26,21 +24,12 @@ CONFIGURATIONS = [pytest.param(k, id=f'configuration {k}') for k in (1, 2, 3)]
 def test_full_order_ramp_ends_stable_within_the_actuator_limit(
     configuration: int, ros_domain: int, ros_env: dict, tmp_path: Path
 ) -> None:
-    model = design_model(configuration)
     run = run_graph(
         'full_order_ramp',
         domain_id=ros_domain,
         env=ros_env,
         output_root=tmp_path,
-        overrides={
-            'duration': 35.0,
-            'plant.configuration': configuration,
-            'str.design_a1': model.a1,
-            'str.design_a2': model.a2,
-            'str.design_b0': model.b0,
-            'str.design_b1': model.b1,
-            'str.lambda_prime': LAMBDA * abs(model.b0),
-        },
+        overrides={'duration': 35.0, **configuration_overrides(configuration)},
         wall_timeout=200.0,
     )
     assert run.result.ok, run.result.failures

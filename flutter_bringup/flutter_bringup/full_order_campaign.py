@@ -37,13 +37,13 @@ from flutter_analysis.paper_figures_full_order import (
 from flutter_bringup.runner import run_scenario
 from flutter_bringup.scenario import find_scenario, load_scenario
 from flutter_core.full_order import design_model
+from flutter_core.full_order_study import design_lambda
 
 __all__ = ['SCENARIOS', 'configuration_overrides', 'main']
 
 # A short run can end before DDS has matched every writer with the recorder (seen once under
 # load: no commands in a 4 s bag); such a run is repeated.
 ATTEMPTS = 3
-LAMBDA = 3.0  # lambda = lambda'/|b0| of docs/full-order-results.md, as in the scenario files
 #: (scenario file, label in the table); the figures need all three.
 SCENARIOS: tuple[tuple[str, str], ...] = (
     ('full_order_ramp', 'ramp 0.9→1.3 Vf'),
@@ -55,13 +55,14 @@ SCENARIOS: tuple[tuple[str, str], ...] = (
 def configuration_overrides(configuration: int) -> dict[str, Any]:
     """Scenario overrides that put the plant and the STR's design on ``configuration``."""
     model = design_model(configuration)
+    lam = design_lambda()  # lambda = lambda'/|b0|: the rule of docs/full-order-results.md
     return {
         'plant.configuration': configuration,
         'str.design_a1': model.a1,
         'str.design_a2': model.a2,
         'str.design_b0': model.b0,
         'str.design_b1': model.b1,
-        'str.lambda_prime': LAMBDA * abs(model.b0),
+        'str.lambda_prime': lam * abs(model.b0),
     }
 
 
