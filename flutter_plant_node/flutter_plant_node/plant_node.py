@@ -385,8 +385,15 @@ class PlantNode(Node):
     # -- start-up ---------------------------------------------------------------------------
     def _try_start(self) -> None:
         wanted = self._params['wait_for_subscribers']
+        # Every sensor reader but the STR also reads the commands, and so does the plant: the
+        # graph must show as many command readers before sample 0, or a late-discovered one
+        # (seen: the recorder) misses the first commands.
         ready = self._sensor_pub.get_subscription_count() >= wanted and (
-            wanted == 0 or self.count_publishers(AILERON_COMMAND.name) > 0
+            wanted == 0
+            or (
+                self.count_publishers(AILERON_COMMAND.name) > 0
+                and self.count_subscribers(AILERON_COMMAND.name) >= wanted
+            )
         )
         now = time.monotonic()
         if not ready and now < self._startup_deadline:
