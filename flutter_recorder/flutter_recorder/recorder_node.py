@@ -34,14 +34,14 @@ import yaml
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
 from rclpy.clock import Clock, ClockType
 from rclpy.exceptions import ParameterUninitializedException
-from rclpy.executors import ExternalShutdownException
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.signals import SignalHandlerOptions
 
 from flutter_node_common.graph import MODAL_SENSOR, TOPICS, TopicSpec, qos_for
-from flutter_node_common.runtime import make_executor, tear_down
+from flutter_node_common.runtime import tear_down
 
 from .errors import BagWriteError, RecorderError, UnknownTopicError, UnknownTypeError
 from .loss import LossReport
@@ -377,7 +377,10 @@ def main(args: list[str] | None = None) -> int:
     code = 0
     try:
         node = RecorderNode()
-        executor = make_executor()
+        # Not the nodes' EventsExecutor: with it the recorder lost early samples of lockstep
+        # runs in CI (24 of 301 sensor samples); a flight recorder keeps the executor that
+        # recorded every sample in every test and benchmark.
+        executor = SingleThreadedExecutor()
         executor.add_node(node)
         # Wake at least every 0.2 s: a signal that lands while the wait set is being built is
         # otherwise not seen until the next message, which may never come.
