@@ -12,11 +12,16 @@ from __future__ import annotations
 
 from typing import TYPE_CHECKING, Any
 
+from rclpy.duration import Duration
+
 if TYPE_CHECKING:
     from rclpy.impl.rcutils_logger import RcutilsLogger
     from rclpy.publisher import Publisher
 
-__all__ = ['GuardedPublisher']
+__all__ = ['ACK_TIMEOUT_S', 'GuardedPublisher']
+
+#: How long a node that ends waits for its readers to acknowledge its last samples.
+ACK_TIMEOUT_S = 2.0
 
 
 class GuardedPublisher:
@@ -30,6 +35,16 @@ class GuardedPublisher:
     @property
     def topic_name(self) -> str:
         return self._publisher.topic_name
+
+    def wait_for_all_acked(self, timeout_s: float) -> bool:
+        """Block until every reader has acknowledged what was written (or ``timeout_s``).
+
+        Call it before rclpy shuts down: with the context gone rcl refuses (False here).
+        """
+        try:
+            return self._publisher.wait_for_all_acked(Duration(nanoseconds=int(timeout_s * 1e9)))
+        except RuntimeError:
+            return False
 
     def get_subscription_count(self) -> int:
         return self._publisher.get_subscription_count()

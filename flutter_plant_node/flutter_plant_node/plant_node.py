@@ -54,7 +54,7 @@ from flutter_node_common.graph import (
     qos_for,
 )
 from flutter_node_common.parameters import declare, float_range, int_range
-from flutter_node_common.publishing import GuardedPublisher
+from flutter_node_common.publishing import ACK_TIMEOUT_S, GuardedPublisher
 from flutter_node_common.runtime import run_node
 from flutter_plant_node.loop_timing import CommandLatch, LossAction
 
@@ -611,6 +611,11 @@ class PlantNode(Node):
             f'late commands {self._latch.late_commands}, '
             f'failed sensor writes {self._sensor_pub.failures}'
         )
+        # A short lockstep run ends before a slow reader (the recorder) has every sample, and
+        # what a reliable writer still holds when its process exits is lost (seen: 162 of 301
+        # samples in the bag). Wait for the acknowledgements while rclpy still runs.
+        if not self._sensor_pub.wait_for_all_acked(ACK_TIMEOUT_S):
+            self.get_logger().warning('not every sensor reader acknowledged the last samples')
         rclpy.try_shutdown()
 
     def close(self) -> None:
