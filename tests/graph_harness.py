@@ -1,8 +1,8 @@
 """Runs a scenario's node graph in separate processes and watches it from the test process.
 
 The test process joins the run's isolated domain with its own rclpy Context and an observer
-node that keeps every message of the graph's main topics. The plant is told to wait for the
-observer too, so no sample is missed.
+node that keeps every message of the graph's main topics. The graph's writers are told to
+wait for the observer too (``extra_readers``), so it misses no sample.
 """
 
 from __future__ import annotations
@@ -20,7 +20,7 @@ from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 
 from flutter_bringup.runner import NodeProcess, RunResult, run_scenario
-from flutter_bringup.scenario import SENSOR_SUBSCRIBERS, find_scenario, load_scenario
+from flutter_bringup.scenario import find_scenario, load_scenario
 from flutter_msgs.msg import (
     AileronCommand,
     FlightCondition,
@@ -47,7 +47,6 @@ __all__ = ['GraphRun', 'run_graph']
 OBSERVER_DEPTH = 10000
 DRAIN_QUIET_S = 0.5  # no new message for this long: the observer has caught up
 DRAIN_MAX_S = 15.0
-OBSERVER_SETTLE_S = 1.0
 
 _WATCHED = (
     (MODAL_SENSOR, ModalSensorSample),
@@ -100,17 +99,7 @@ def run_graph(
     wall_timeout: float = 120.0,
 ) -> GraphRun:
     """Run a scenario to the end while observing it; ``on_started`` may act on the graph."""
-    overrides = dict(overrides or {})
-    loaded = load_scenario(find_scenario(scenario), overrides=overrides)
-    subscribers = sum(
-        loaded.node(n) is not None and (record or n != 'recorder') for n in SENSOR_SUBSCRIBERS
-    )
-    overrides.setdefault('plant.wait_for_subscribers', subscribers + 1)  # + the observer
-    # The observer is no lockstep gate: nothing waits for the graph's other writers (the STR's
-    # commands) to match it, and a lockstep run is past sample 1000 within a second. Seen:
-    # 665 of 2001 commands observed. One second of settling lets its discovery finish.
-    overrides.setdefault('plant.startup_settle', OBSERVER_SETTLE_S)
-    loaded = load_scenario(find_scenario(scenario), overrides=overrides)
+    loaded = load_scenario(find_scenario(scenario), overrides=dict(overrides or {}))
 
     context = Context()
     rclpy.init(context=context, domain_id=domain_id)
@@ -146,6 +135,8 @@ def run_graph(
             env=env,
             echo=True,
             on_started=(lambda nodes: on_started(nodes, node, messages)) if on_started else None,
+            # The graph's writers wait for the observer too, so it sees every sample.
+            extra_readers={spec.name: 1 for spec, _ in _WATCHED},
         )
         _drain(messages, lock)
     finally:

@@ -19,6 +19,8 @@ from graph_harness import GraphRun, run_graph
 from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
 from rcl_interfaces.srv import SetParameters
 
+from flutter_bringup.scenario import find_scenario, load_scenario
+from flutter_bringup.wiring import GRAPH_READERS, readers_of
 from flutter_msgs.msg import AileronCommand, ModalSensorSample, SupervisorEvent
 from flutter_node_common.graph import MODAL_SENSOR, qos_for
 
@@ -347,8 +349,18 @@ def test_lockstep_is_deterministic_and_faster_than_real_time(
         overrides=overrides,
     )
     assert first.result.ok and second.result.ok
-    # Compared sample by sample: the observer (not a lockstep gate) may join a run a few
-    # samples late on a loaded machine, so it need not see sample 0 of both runs.
+    # Every sample of both runs, from the first to the last: the graph's writers wait for
+    # the observer before sample 0 and for its acknowledgements before they end.
+    every_sample = list(range(2001))
+    for run in (first, second):
+        commands = sorted(c.sample_sequence for c in run.of('aileron_command'))
+        samples = sorted(
+            m.sequence for m in run.of('modal_sensor') if m.header.frame_id == 'flutter_mode'
+        )
+        states = sorted(s.sample_index for s in run.of('str_state'))
+        assert commands == every_sample, _gaps(commands, every_sample)
+        assert samples == every_sample, _gaps(samples, every_sample)
+        assert states == every_sample, _gaps(states, every_sample)
     u1, u2 = (
         {c.sample_sequence: c.applied for c in run.of('aileron_command')} for run in (first, second)
     )
@@ -356,11 +368,51 @@ def test_lockstep_is_deterministic_and_faster_than_real_time(
         {m.sequence: m.y for m in run.of('modal_sensor') if m.header.frame_id == 'flutter_mode'}
         for run in (first, second)
     )
-    common_u = sorted(u1.keys() & u2.keys())
-    common_y = sorted(y1.keys() & y2.keys())
-    assert len(common_u) >= 1990 and len(common_y) >= 1990, (len(common_u), len(common_y))
-    assert max(common_u) == 2000, 'the runs did not reach the end'
-    differing = [k for k in common_u if u1[k] != u2[k]]
+    differing = [k for k in every_sample if u1[k] != u2[k]]
     assert not differing, f'commands differ from sample {differing[0]}'
-    assert all(y1[k] == y2[k] for k in common_y), 'sensor streams differ'
+    assert all(y1[k] == y2[k] for k in every_sample), 'sensor streams differ'
     assert first.result.wall_time < 20.0, f'{first.result.wall_time:.1f} s for 20 s simulated'
+
+
+def _gaps(seen: list[int], wanted: list[int]) -> str:
+    missing = sorted(set(wanted) - set(seen))
+    return f'{len(seen)} of {len(wanted)}; missing {missing[:5]}..{missing[-5:]}'
+
+
+@pytest.mark.timeout(120)
+def test_reader_table_matches_the_live_graph(
+    ros_domain: int, ros_env: dict, tmp_path: Path
+) -> None:
+    """The runner's table of who reads what (the start-up gates' counts) is the real graph."""
+    overrides = {'duration': 30.0}
+    scenario = load_scenario(find_scenario('stores_release'), overrides=overrides)
+    started = {n.name for n in scenario.nodes}
+    expected = {topic: readers_of(topic, scenario, started) for topic in GRAPH_READERS}
+    seen_readers: dict[str, set[str]] = {}
+
+    def look(nodes: dict[str, NodeProcess], node: Node, seen: dict) -> None:
+        def worker() -> None:
+            _wait_for_commands(seen, 50)  # the plant started: every subscription exists
+            # The observer's own view of the graph may still be filling in: look again.
+            deadline = time.monotonic() + 8.0
+            while time.monotonic() < deadline:
+                for topic in GRAPH_READERS:
+                    infos = node.get_subscriptions_info_by_topic(f'/flutter/{topic}')
+                    seen_readers[topic] = {i.node_name for i in infos} - {'test_observer'}
+                if seen_readers == expected:
+                    return
+                time.sleep(0.1)
+
+        threading.Thread(target=worker, daemon=True).start()
+
+    run = run_graph(
+        'stores_release',
+        domain_id=ros_domain,
+        env=ros_env,
+        output_root=tmp_path,
+        record=True,
+        on_started=look,
+        overrides=overrides,
+    )
+    assert run.result.ok, run.result.failures
+    assert seen_readers == expected

@@ -24,17 +24,19 @@ import yaml
 from ament_index_python.packages import PackageNotFoundError, get_package_prefix
 
 from flutter_bringup.scenario import (
-    SENSOR_SUBSCRIBERS,
     NodeSpec,
     Scenario,
     ScenarioError,
     find_scenario,
     load_scenario,
 )
+from flutter_bringup.wiring import expected_readers
+from flutter_node_common.graph import MODAL_SENSOR
+from flutter_node_common.readers import EXPECTED_READERS, format_expected_readers
 from flutter_node_common.scheduling import REALTIME_PRIORITY_ENV
 
 if TYPE_CHECKING:
-    from collections.abc import Callable
+    from collections.abc import Callable, Mapping
 
 __all__ = ['NodeProcess', 'RunResult', 'last_run_dir', 'main', 'run_scenario']
 
@@ -112,17 +114,29 @@ def software_version() -> str:
 
 
 def node_parameters(
-    scenario: Scenario, spec: NodeSpec, bag_path: Path | None, *, started: set[str]
+    scenario: Scenario,
+    spec: NodeSpec,
+    bag_path: Path | None,
+    *,
+    started: set[str],
+    extra_readers: Mapping[str, int] | None = None,
 ) -> dict[str, Any]:
-    """The node's parameters with the run-wide settings filled in."""
+    """The node's parameters with the run-wide settings filled in.
+
+    ``extra_readers`` counts readers outside the graph per topic (a test observer): the
+    nodes wait for them too before the run starts.
+    """
     parameters = dict(spec.parameters)
+    readers = expected_readers(scenario, spec.name, started, extra_readers)
     if spec.name == 'plant':
         parameters.update(lockstep=scenario.lockstep, duration=scenario.duration)
         parameters.setdefault('lockstep_supervisor_gate', 'supervisor' in started)
         parameters.setdefault('seed', scenario.seed)
-        parameters.setdefault('wait_for_subscribers', sum(n in started for n in SENSOR_SUBSCRIBERS))
+        parameters.setdefault('wait_for_subscribers', readers.pop(MODAL_SENSOR.name))
     else:
         parameters['use_sim_time'] = scenario.lockstep
+    if readers:
+        parameters.setdefault(EXPECTED_READERS, format_expected_readers(readers))
     if spec.name == 'recorder' and bag_path is not None:
         parameters['bag_path'] = str(bag_path)
         parameters.setdefault('scenario_text', scenario.text)
@@ -132,7 +146,11 @@ def node_parameters(
             'metadata',
             [
                 f'parameters.{other.name}='
-                + yaml.safe_dump(node_parameters(scenario, other, None, started=started))
+                + yaml.safe_dump(
+                    node_parameters(
+                        scenario, other, None, started=started, extra_readers=extra_readers
+                    )
+                )
                 for other in scenario.nodes
                 if other.name != 'recorder' and other.name in started
             ],
@@ -161,12 +179,14 @@ def _start(
     bag_path: Path | None,
     env: dict[str, str],
     started: set[str],
+    extra_readers: Mapping[str, int] | None,
 ) -> NodeProcess:
     params_file = run_dir / 'params' / f'{spec.name}.yaml'
     params_file.parent.mkdir(parents=True, exist_ok=True)
-    params = {
-        '/**': {'ros__parameters': node_parameters(scenario, spec, bag_path, started=started)}
-    }
+    parameters = node_parameters(
+        scenario, spec, bag_path, started=started, extra_readers=extra_readers
+    )
+    params = {'/**': {'ros__parameters': parameters}}
     params_file.write_text(yaml.safe_dump(params, sort_keys=False))
     log_path = run_dir / 'logs' / f'{spec.name}.log'
     log_path.parent.mkdir(parents=True, exist_ok=True)
@@ -219,8 +239,13 @@ def run_scenario(
     env: dict[str, str] | None = None,
     echo: bool = True,
     on_started: Callable[[dict[str, NodeProcess]], None] | None = None,
+    extra_readers: Mapping[str, int] | None = None,
 ) -> RunResult:
-    """Run a scenario to the end; return what happened."""
+    """Run a scenario to the end; return what happened.
+
+    ``extra_readers`` counts readers outside the graph per topic (a test observer) that the
+    run must reach from its first sample.
+    """
     stamp = dt.datetime.now(tz=dt.UTC).strftime('%Y%m%dT%H%M%S')
     run_dir = output_root / f'{scenario.name}-{stamp}-{os.getpid()}'
     run_dir.mkdir(parents=True)
@@ -245,6 +270,7 @@ def run_scenario(
                 bag_path=bag_path,
                 env=env,
                 started={s.name for s in specs},
+                extra_readers=extra_readers,
             )
             if echo:
                 print(

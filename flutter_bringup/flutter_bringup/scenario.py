@@ -12,8 +12,6 @@ from ament_index_python.packages import PackageNotFoundError, get_package_share_
 
 __all__ = ['NodeSpec', 'Scenario', 'ScenarioError', 'find_scenario', 'load_scenario']
 
-SENSOR_SUBSCRIBERS = ('str', 'supervisor', 'recorder')  # nodes that subscribe to the sensor
-
 
 class ScenarioError(ValueError):
     """A scenario file is missing or invalid."""

@@ -10,15 +10,18 @@ up where it matters, as a deadline miss at the plant and as a sequence gap in th
 
 from __future__ import annotations
 
+import time
 from typing import TYPE_CHECKING, Any
 
 from rclpy.duration import Duration
 
 if TYPE_CHECKING:
+    from collections.abc import Iterable
+
     from rclpy.impl.rcutils_logger import RcutilsLogger
     from rclpy.publisher import Publisher
 
-__all__ = ['ACK_TIMEOUT_S', 'GuardedPublisher']
+__all__ = ['ACK_TIMEOUT_S', 'GuardedPublisher', 'wait_for_acknowledgements']
 
 #: How long a node that ends waits for its readers to acknowledge its last samples.
 ACK_TIMEOUT_S = 2.0
@@ -60,3 +63,28 @@ class GuardedPublisher:
             )
             return False
         return True
+
+
+def wait_for_acknowledgements(
+    publishers: Iterable[GuardedPublisher | Publisher], timeout_s: float = ACK_TIMEOUT_S
+) -> list[str]:
+    """Wait until every reader of every publisher has acknowledged its samples.
+
+    A node calls this as it ends, while rclpy still runs: what a reliable writer still holds
+    when its process exits is lost to a reader that has fallen behind (a recorder, a test
+    observer). The timeout is shared. Returns the topics not fully acknowledged in time.
+    """
+    deadline = time.monotonic() + timeout_s
+    late = []
+    for publisher in publishers:
+        left = max(0.0, deadline - time.monotonic())
+        if isinstance(publisher, GuardedPublisher):
+            acked = publisher.wait_for_all_acked(left)
+        else:
+            try:
+                acked = publisher.wait_for_all_acked(Duration(nanoseconds=int(left * 1e9)))
+            except RuntimeError:  # the context is gone
+                acked = False
+        if not acked:
+            late.append(publisher.topic_name)
+    return late

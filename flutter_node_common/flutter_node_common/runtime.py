@@ -17,6 +17,7 @@ from rclpy.executors import (
     SingleThreadedExecutor,
 )
 from rclpy.experimental import EventsExecutor
+from rclpy.signals import SignalHandlerOptions
 
 from flutter_node_common.scheduling import REALTIME_PRIORITY_ENV, apply_realtime_priority
 
@@ -25,7 +26,14 @@ if TYPE_CHECKING:
 
     from rclpy.node import Node
 
-__all__ = ['EXECUTORS', 'executor_name', 'make_executor', 'run_node', 'tear_down']
+__all__ = [
+    'EXECUTORS',
+    'StopRequest',
+    'executor_name',
+    'make_executor',
+    'run_node',
+    'tear_down',
+]
 
 SHUTDOWN_POLL_S = 0.2  # longest an idle node waits before it checks for shutdown
 TEARDOWN_TIMEOUT_S = 3.0  # longest the rclpy tear-down may take after the node closed
@@ -83,43 +91,72 @@ def _exit_if_stuck(exit_code: int, after_s: float) -> threading.Timer:
     return timer
 
 
-def run_node(factory: Callable[[], Node], args: Sequence[str] | None = None) -> int:
-    """Create the node, spin it until shutdown, clean up, and return the process exit code.
+class StopRequest:
+    """SIGINT and SIGTERM ask the node to stop; a second signal stops it at once.
 
-    rclpy turns SIGINT and SIGTERM into a context shutdown, which ends the spin with
-    ``ExternalShutdownException``; both are a clean exit (0). A node may end its own run by
-    calling ``rclpy.try_shutdown()`` after setting ``node.exit_code`` (default 0).
+    rclpy's own handlers shut the context down as the signal lands, so a node could no
+    longer wait for its readers to acknowledge its last samples, and what its writers still
+    held was lost (seen: a test observer short of 454 of 3501 commands at the end of a run).
+    With these handlers the spin loop ends first and the node closes with rclpy still up.
+    """
+
+    def __init__(self) -> None:
+        self._event = threading.Event()
+
+    def install(self) -> StopRequest:
+        """Take SIGINT and SIGTERM from the default handlers."""
+        for signum in (signal.SIGINT, signal.SIGTERM):
+            signal.signal(signum, self._on_signal)
+        return self
+
+    def _on_signal(self, signum: int, frame: object) -> None:
+        if self._event.is_set():
+            raise KeyboardInterrupt  # asked twice: do not wait for anything
+        self._event.set()
+
+    @property
+    def requested(self) -> bool:
+        """True once a stop signal arrived."""
+        return self._event.is_set()
+
+
+def run_node(factory: Callable[[], Node], args: Sequence[str] | None = None) -> int:
+    """Create the node, spin it until asked to stop, close it, and return the exit code.
+
+    SIGINT and SIGTERM end the spin (``StopRequest``); the node's ``close()`` then runs
+    with rclpy still up, so it can wait for its readers' acknowledgements, and only then is
+    rclpy shut down. Both are a clean exit (0). A node may end its own run by calling
+    ``rclpy.try_shutdown()`` after setting ``node.exit_code`` (default 0).
     """
     # `kill -USR1 <pid>` prints every thread's stack to the log: the runner does it before
     # it kills a node that does not stop, so a hang leaves a trace.
     faulthandler.register(signal.SIGUSR1, all_threads=True)
     _apply_scheduling()  # before rclpy.init: the DDS threads inherit the policy
-    rclpy.init(args=args)
+    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+    stop = StopRequest().install()
     node = None
     executor = None
     try:
         node = factory()
         executor = make_executor()
         executor.add_node(node)
-        # Not executor.spin(): a SIGINT that lands while the executor builds its wait set is
-        # not seen until something else wakes it, and a node whose inputs have stopped (the
-        # end of a run) then waits forever (seen here: nodes hanging on SIGINT). Waking at
-        # least every 0.2 s bounds the shutdown delay.
-        while rclpy.ok():
+        # Not executor.spin(): the stop flag is checked between spins, and waking at least
+        # every 0.2 s bounds the delay between a signal and the node's close.
+        while rclpy.ok() and not stop.requested:
             executor.spin_once(timeout_sec=SHUTDOWN_POLL_S)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except Exception:
-        # A signal that shuts the context down while the executor builds its wait set makes
-        # rclpy raise RCLError ("the given context is not valid") instead of
-        # ExternalShutdownException: that is still a requested shutdown.
+        # A context shut down while the executor builds its wait set makes rclpy raise
+        # RCLError ("the given context is not valid") instead of ExternalShutdownException:
+        # that is still a requested shutdown.
         if rclpy.ok():
             raise
     finally:
         if node is not None:
             close = getattr(node, 'close', None)
             if close is not None:
-                close()  # the node's own data (bags, logs) is safe from here on
+                close()  # the node's own data (acknowledgements, logs) is safe from here on
         exit_code = int(getattr(node, 'exit_code', 0)) if node is not None else 1
         tear_down(node, executor, exit_code)
     return exit_code

@@ -54,7 +54,8 @@ from flutter_node_common.graph import (
     qos_for,
 )
 from flutter_node_common.parameters import declare, float_range, int_range
-from flutter_node_common.publishing import ACK_TIMEOUT_S, GuardedPublisher
+from flutter_node_common.publishing import GuardedPublisher, wait_for_acknowledgements
+from flutter_node_common.readers import declare_expected_readers, describe_shortfall, shortfall
 from flutter_node_common.runtime import run_node
 from flutter_plant_node.loop_timing import CommandLatch, LossAction
 
@@ -155,6 +156,14 @@ class PlantNode(Node):
             self._on_stores_release,
             qos_for(STORES_RELEASE),
         )
+
+        # The per-sample writers that the start waits for (besides the sensor's count).
+        self._writers = {
+            PLANT_STATUS.name: self._status_pub,
+            **({STRUCTURAL_STATE.name: self._structure_pub} if self._structure_pub else {}),
+        }
+        self._expected_readers = declare_expected_readers(self)
+        shortfall(self._writers, self._expected_readers)  # a topic it does not write: error
 
         steady = Clock(clock_type=ClockType.STEADY_TIME)
         self._startup_deadline = time.monotonic() + p['startup_timeout']
@@ -385,16 +394,11 @@ class PlantNode(Node):
     # -- start-up ---------------------------------------------------------------------------
     def _try_start(self) -> None:
         wanted = self._params['wait_for_subscribers']
-        # Every sensor reader but the STR also reads the commands, and so does the plant: the
-        # graph must show as many command readers before sample 0, or a late-discovered one
-        # (seen: the recorder) misses the first commands.
-        ready = self._sensor_pub.get_subscription_count() >= wanted and (
-            wanted == 0
-            or (
-                self.count_publishers(AILERON_COMMAND.name) > 0
-                and self.count_subscribers(AILERON_COMMAND.name) >= wanted
-            )
-        )
+        # The STR and the supervisor subscribe to the sensor only once their own writers
+        # reach every reader (flutter_node_common.readers): a full sensor count means the
+        # whole graph is connected. The plant's other per-sample writers are checked here.
+        short = shortfall(self._writers, self._expected_readers)
+        ready = self._sensor_pub.get_subscription_count() >= wanted and not short
         now = time.monotonic()
         if not ready and now < self._startup_deadline:
             self._ready_since = None
@@ -406,9 +410,10 @@ class PlantNode(Node):
             if now - self._ready_since < self._params['startup_settle']:
                 return
         if not ready:
+            short[MODAL_SENSOR.name] = (self._sensor_pub.get_subscription_count(), wanted)
             self.get_logger().warning(
-                f'starting without all subscribers: {self._sensor_pub.get_subscription_count()}'
-                f' of {wanted} after {self._params["startup_timeout"]:g} s'
+                f'starting without all subscribers after {self._params["startup_timeout"]:g} s:'
+                f' {describe_shortfall(short)}'
             )
         self._startup_timer.cancel()
         self._started = True
@@ -614,8 +619,9 @@ class PlantNode(Node):
         # A short lockstep run ends before a slow reader (the recorder) has every sample, and
         # what a reliable writer still holds when its process exits is lost (seen: 162 of 301
         # samples in the bag). Wait for the acknowledgements while rclpy still runs.
-        if not self._sensor_pub.wait_for_all_acked(ACK_TIMEOUT_S):
-            self.get_logger().warning('not every sensor reader acknowledged the last samples')
+        late = wait_for_acknowledgements((self._sensor_pub, *self._writers.values()))
+        if late:
+            self.get_logger().warning(f'not acknowledged by every reader: {", ".join(late)}')
         rclpy.try_shutdown()
 
     def close(self) -> None:

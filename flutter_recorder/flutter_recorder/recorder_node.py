@@ -3,8 +3,8 @@
 Subscriptions are raw (``raw=True``): the CDR bytes from DDS go to the bag unchanged. Each
 connection is stored with the QoS the graph's publishers offer (``flutter_node_common.graph``).
 The open chunk is flushed every ``flush_period`` seconds and whenever it exceeds
-``chunk_size`` bytes, which bounds what a SIGKILL loses; SIGINT and SIGTERM shut rclpy down
-and the bag is finished in ``finally``. The node publishes nothing.
+``chunk_size`` bytes, which bounds what a SIGKILL loses. On SIGINT or SIGTERM it writes what
+its readers still hold, then finishes the bag. The node publishes nothing.
 
 Parameters:
     bag_path (string): output bag folder; must not exist. Default ``rosbag2_<UTC time>``.
@@ -41,7 +41,7 @@ from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.signals import SignalHandlerOptions
 
 from flutter_node_common.graph import MODAL_SENSOR, TOPICS, TopicSpec, qos_for
-from flutter_node_common.runtime import tear_down
+from flutter_node_common.runtime import StopRequest, tear_down
 
 from .errors import BagWriteError, RecorderError, UnknownTopicError, UnknownTypeError
 from .loss import LossReport
@@ -59,6 +59,8 @@ __all__ = ['RecorderNode', 'main', 'select_topics']
 
 _ERROR_LOG_PERIOD_S = 5.0
 DEFAULT_QUEUE_DEPTH = 1000
+DRAIN_QUIET_S = 0.3  # nothing new for this long at the end: the readers are empty
+DRAIN_MAX_S = 5.0
 _PARAMETERS = (
     'bag_path',
     'topics',
@@ -366,12 +368,30 @@ def _message_class(msgtype: str) -> type:
         raise UnknownTypeError(msg) from err
 
 
+def _drain(executor: SingleThreadedExecutor, node: RecorderNode) -> None:
+    """Write what the readers still hold: spin until nothing new came for DRAIN_QUIET_S.
+
+    The graph's writers wait for the recorder's acknowledgements before they end, but an
+    acknowledged sample may still sit in the reader's queue: a lockstep run outpaces the
+    recorder, and those samples would be lost with the context.
+    """
+    deadline = time.monotonic() + DRAIN_MAX_S
+    count, quiet_since = node.writer.message_count, time.monotonic()
+    while rclpy.ok() and time.monotonic() < deadline:
+        executor.spin_once(timeout_sec=0.05)
+        if node.writer.message_count != count:
+            count, quiet_since = node.writer.message_count, time.monotonic()
+        elif time.monotonic() - quiet_since >= DRAIN_QUIET_S:
+            return
+
+
 def main(args: list[str] | None = None) -> int:
     """Run the recorder until SIGINT or SIGTERM; return the process exit code."""
-    # rclpy's own handlers for both signals shut the context down, which wakes the executor
-    # even while it waits inside rcl_wait (a Python-level handler would only run later).
     faulthandler.register(signal.SIGUSR1, all_threads=True)  # stacks to the log on demand
-    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.ALL)
+    # The first signal ends the recording spin with rclpy still up, so that what the readers
+    # hold can be drained into the bag; a second one stops at once (StopRequest).
+    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+    stop = StopRequest().install()
     node: RecorderNode | None = None
     executor = None
     code = 0
@@ -382,10 +402,10 @@ def main(args: list[str] | None = None) -> int:
         # recorded every sample in every test and benchmark.
         executor = SingleThreadedExecutor()
         executor.add_node(node)
-        # Wake at least every 0.2 s: a signal that lands while the wait set is being built is
-        # otherwise not seen until the next message, which may never come.
-        while rclpy.ok():
+        # Wake at least every 0.2 s to see the stop request.
+        while rclpy.ok() and not stop.requested:
             executor.spin_once(timeout_sec=0.2)
+        _drain(executor, node)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except RecorderError as err:

@@ -37,7 +37,8 @@ from flutter_node_common.graph import (
     qos_for,
 )
 from flutter_node_common.parameters import declare, float_range
-from flutter_node_common.publishing import GuardedPublisher
+from flutter_node_common.publishing import GuardedPublisher, wait_for_acknowledgements
+from flutter_node_common.readers import ReaderGate, declare_expected_readers
 from flutter_node_common.runtime import run_node
 
 if TYPE_CHECKING:
@@ -111,8 +112,12 @@ class StrNode(Node):
             self.create_publisher(StrState, STR_STATE.name, qos_for(STR_STATE)),
             self.get_logger(),
         )
-        self.create_subscription(
-            ModalSensorSample, MODAL_SENSOR.name, self._on_sample, qos_for(MODAL_SENSOR)
+        # The sensor is taken only once the commands and the state reach every reader.
+        self._reader_gate = ReaderGate(
+            self,
+            {AILERON_COMMAND.name: self._command_pub, STR_STATE.name: self._state_pub},
+            declare_expected_readers(self),
+            self._subscribe_to_sensor,
         )
         self.create_subscription(
             StoresReleaseEvent,
@@ -126,6 +131,17 @@ class StrNode(Node):
             f'STR: mode {mode.name}, lambda_prime {config.lambda_prime:g}, beta {config.beta:g},'
             f' P0 {config.p0_choice.name}, trace limit {config.trace_limit}'
         )
+
+    def _subscribe_to_sensor(self) -> None:
+        self.create_subscription(
+            ModalSensorSample, MODAL_SENSOR.name, self._on_sample, qos_for(MODAL_SENSOR)
+        )
+
+    def close(self) -> None:
+        """Wait until the readers have the last commands and states (rclpy still runs)."""
+        late = wait_for_acknowledgements((self._command_pub, self._state_pub))
+        if late:
+            self.get_logger().warning(f'not acknowledged by every reader: {", ".join(late)}')
 
     # -- parameters -------------------------------------------------------------------------
     def _declare_parameters(self) -> None:

@@ -39,6 +39,8 @@ from flutter_node_common.graph import (
     qos_for,
 )
 from flutter_node_common.parameters import declare, float_range, int_range
+from flutter_node_common.publishing import wait_for_acknowledgements
+from flutter_node_common.readers import ReaderGate, declare_expected_readers
 from flutter_node_common.runtime import run_node
 from flutter_supervisor.watch import Health, LoopWatch
 
@@ -127,8 +129,12 @@ class SupervisorNode(Node):
         self._diagnostics_pub = self.create_publisher(
             DiagnosticArray, DIAGNOSTICS_TOPIC.name, qos_for(DIAGNOSTICS_TOPIC)
         )
-        self.create_subscription(
-            ModalSensorSample, MODAL_SENSOR.name, self._on_sample, qos_for(MODAL_SENSOR)
+        # The sensor is taken only once the status and the events reach every reader.
+        self._reader_gate = ReaderGate(
+            self,
+            {SUPERVISOR_STATUS.name: self._status_pub, SUPERVISOR_EVENTS.name: self._event_pub},
+            declare_expected_readers(self),
+            self._subscribe_to_sensor,
         )
         self.create_subscription(
             AileronCommand, AILERON_COMMAND.name, self._on_command, qos_for(AILERON_COMMAND)
@@ -144,6 +150,17 @@ class SupervisorNode(Node):
         self._retry_timer = self.create_timer(
             0.02, self._maybe_switch_mode, clock=Clock(clock_type=ClockType.STEADY_TIME)
         )
+
+    def _subscribe_to_sensor(self) -> None:
+        self.create_subscription(
+            ModalSensorSample, MODAL_SENSOR.name, self._on_sample, qos_for(MODAL_SENSOR)
+        )
+
+    def close(self) -> None:
+        """Wait until the readers have the last status and events (rclpy still runs)."""
+        late = wait_for_acknowledgements((self._status_pub, self._event_pub, self._release_pub))
+        if late:
+            self.get_logger().warning(f'not acknowledged by every reader: {", ".join(late)}')
 
     # -- inputs -----------------------------------------------------------------------------
     def _on_sample(self, msg: ModalSensorSample) -> None:
