@@ -14,6 +14,7 @@ from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 
 from flutter_msgs import msg as flutter_msg
+from flutter_node_common.readers import ReaderGate
 
 MESSAGE_TYPES = (
     'ModalSensorSample',
@@ -33,11 +34,23 @@ QOS = QoSProfile(
 class EchoNode(Node):
     def __init__(self) -> None:
         super().__init__('msgs_echo')
-        self._echo_publishers = {}
-        for name in MESSAGE_TYPES:
+        self._echo_publishers = {
+            name: self.create_publisher(getattr(flutter_msg, name), f'smoke/{name}/echo', QOS)
+            for name in MESSAGE_TYPES
+        }
+        # Subscribe only once every echo writer has matched the test's reader: a VOLATILE
+        # writer drops what it sends before that, and the test, which waits for its own
+        # writers to match these subscriptions, would wait for an echo that never comes.
+        self._gate = ReaderGate(
+            self,
+            self._echo_publishers,
+            dict.fromkeys(self._echo_publishers, 1),
+            self._subscribe,
+        )
+
+    def _subscribe(self) -> None:
+        for name, publisher in self._echo_publishers.items():
             msg_type = getattr(flutter_msg, name)
-            publisher = self.create_publisher(msg_type, f'smoke/{name}/echo', QOS)
-            self._echo_publishers[name] = publisher
             self.create_subscription(msg_type, f'smoke/{name}', publisher.publish, QOS)
 
 
