@@ -161,7 +161,12 @@ def _recorded_sensor_samples(bag_path: Path | None) -> int:
 
 def _scheduling(rt_priority: int | None) -> str:
     if rt_priority is None:
-        return 'as scenario (FIFO: plant, str 80, supervisor 70)'
+        fifo = ', '.join(
+            f'{n.name} {n.realtime_priority}'
+            for n in load_scenario(find_scenario('constant_speed')).nodes
+            if n.realtime_priority
+        )
+        return f'as scenario (FIFO: {fifo})' if fifo else 'as scenario (default, CFS)'
     if rt_priority == 0:
         return 'default (CFS)'
     return f'FIFO {rt_priority} for the real-time nodes'
