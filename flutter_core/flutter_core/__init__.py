@@ -44,6 +44,7 @@ from .models import (
 )
 from .plant import ReducedOrderPlant
 from .rls import RecursiveLeastSquares, rls_operation_count
+from .sampled_plant import SampledPlant
 from .selftuner import (
     DEFAULT_LAMBDA_PRIME,
     DEFAULT_TRACE_LIMIT,
@@ -95,6 +96,7 @@ __all__ = [
     "ParameterVariation",
     "RecursiveLeastSquares",
     "ReducedOrderPlant",
+    "SampledPlant",
     "Scenario",
     "ScheduledEvent",
     "SelfTuningRegulator",

@@ -44,6 +44,7 @@ from .errors import ConfigurationError, NonFiniteInputError
 from .flight import FlightCondition, ParameterVariation, StoresConfiguration
 from .identification import IdentifiedModel, identify_design_model
 from .models import DEFAULT_NOISE, ArmaxModel, NoiseIntensities, discrete_intensities
+from .sampled_plant import SampledPlant
 
 __all__ = [
     "FULL_ORDER_CONFIGURATIONS",
@@ -277,7 +278,7 @@ def flutter_mode_damping(
     return float(-s.real / abs(s)), float(s.imag)
 
 
-class FullOrderPlant:
+class FullOrderPlant(SampledPlant):
     r"""Full-order plant; ``output`` is ``y_t``, :meth:`advance` applies ``u_t``.
 
     .. math::
@@ -406,37 +407,7 @@ class FullOrderPlant:
         p = self._plant
         return float(p.c[0] @ self._x + p.d2[0, 0] * self._g + self._w_std * n_w)
 
-    # -- interface of ReducedOrderPlant --------------------------------------------------------
-    @property
-    def output(self) -> float:
-        """Current measurement ``y_t``."""
-        return self._y
-
-    @property
-    def index(self) -> int:
-        """Current sample index ``t``."""
-        return self._index
-
-    @property
-    def time(self) -> float:
-        """``t * dt`` in seconds."""
-        return self._index * self._dt
-
-    @property
-    def dt(self) -> float:
-        """Sampling interval in seconds."""
-        return self._dt
-
-    @property
-    def condition(self) -> FlightCondition:
-        """Current flight condition."""
-        return self._condition
-
-    @property
-    def noise(self) -> NoiseIntensities:
-        """Disturbance intensities."""
-        return self._noise
-
+    # -- the rest of the plant interface (SampledPlant holds the clock and the output) ----
     @property
     def variation(self) -> float:
         """Fractional flutter-speed error applied to every condition."""

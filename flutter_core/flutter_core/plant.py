@@ -21,13 +21,14 @@ from numpy.random import PCG64, Generator
 from .errors import ConfigurationError, NonFiniteInputError
 from .flight import FlightCondition, ParameterVariation, reduced_model_at
 from .models import DEFAULT_NOISE, ArmaxModel, NoiseIntensities, discrete_intensities
+from .sampled_plant import SampledPlant
 
 __all__ = ["ReducedOrderPlant"]
 
 _BLOCK = 4096
 
 
-class ReducedOrderPlant:
+class ReducedOrderPlant(SampledPlant):
     """Simulated plant; ``output`` is ``y_t``, :meth:`advance` applies ``u_t``.
 
     Parameters
@@ -81,36 +82,6 @@ class ReducedOrderPlant:
         v, w = self._buffer[self._pos]
         self._pos += 1
         return float(v) * self._v_std, float(w) * self._w_std
-
-    @property
-    def output(self) -> float:
-        """Current measurement ``y_t``."""
-        return self._y
-
-    @property
-    def index(self) -> int:
-        """Current sample index ``t``."""
-        return self._index
-
-    @property
-    def time(self) -> float:
-        """``t * dt`` in seconds."""
-        return self._index * self._dt
-
-    @property
-    def dt(self) -> float:
-        """Sampling interval in seconds."""
-        return self._dt
-
-    @property
-    def condition(self) -> FlightCondition:
-        """Current flight condition."""
-        return self._condition
-
-    @property
-    def noise(self) -> NoiseIntensities:
-        """Disturbance intensities."""
-        return self._noise
 
     @property
     def model(self) -> ArmaxModel:
