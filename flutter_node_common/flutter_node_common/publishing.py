@@ -44,10 +44,7 @@ class GuardedPublisher:
 
         Call it before rclpy shuts down: with the context gone rcl refuses (False here).
         """
-        try:
-            return self._publisher.wait_for_all_acked(Duration(nanoseconds=int(timeout_s * 1e9)))
-        except RuntimeError:
-            return False
+        return _all_acked(self._publisher, timeout_s)
 
     def get_subscription_count(self) -> int:
         return self._publisher.get_subscription_count()
@@ -65,14 +62,23 @@ class GuardedPublisher:
         return True
 
 
+def _all_acked(publisher: Publisher, timeout_s: float) -> bool:
+    try:
+        return publisher.wait_for_all_acked(Duration(nanoseconds=int(timeout_s * 1e9)))
+    except RuntimeError:  # the context is gone: rcl refuses
+        return False
+
+
 def wait_for_acknowledgements(
-    publishers: Iterable[GuardedPublisher | Publisher], timeout_s: float = ACK_TIMEOUT_S
+    publishers: Iterable[GuardedPublisher | Publisher],
+    logger: RcutilsLogger,
+    timeout_s: float = ACK_TIMEOUT_S,
 ) -> list[str]:
     """Wait until every reader of every publisher has acknowledged its samples.
 
     A node calls this as it ends, while rclpy still runs: what a reliable writer still holds
     when its process exits is lost to a reader that has fallen behind (a recorder, a test
-    observer). The timeout is shared. Returns the topics not fully acknowledged in time.
+    observer). The timeout is shared. Logs and returns the topics not acknowledged in time.
     """
     deadline = time.monotonic() + timeout_s
     late = []
@@ -81,10 +87,9 @@ def wait_for_acknowledgements(
         if isinstance(publisher, GuardedPublisher):
             acked = publisher.wait_for_all_acked(left)
         else:
-            try:
-                acked = publisher.wait_for_all_acked(Duration(nanoseconds=int(left * 1e9)))
-            except RuntimeError:  # the context is gone
-                acked = False
+            acked = _all_acked(publisher, left)
         if not acked:
             late.append(publisher.topic_name)
+    if late:
+        logger.warning(f'not acknowledged by every reader: {", ".join(late)}')
     return late

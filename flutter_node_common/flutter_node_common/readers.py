@@ -129,7 +129,6 @@ class ReaderGate:
         self._on_ready = on_ready
         self._deadline = time.monotonic() + timeout_s
         self._timer = None
-        self.opened = False
         if not self._expected:
             self._open()
             return
@@ -156,5 +155,4 @@ class ReaderGate:
         if self._timer is not None:
             self._node.destroy_timer(self._timer)
             self._timer = None
-        self.opened = True
         self._on_ready()

@@ -619,9 +619,7 @@ class PlantNode(Node):
         # A short lockstep run ends before a slow reader (the recorder) has every sample, and
         # what a reliable writer still holds when its process exits is lost (seen: 162 of 301
         # samples in the bag). Wait for the acknowledgements while rclpy still runs.
-        late = wait_for_acknowledgements((self._sensor_pub, *self._writers.values()))
-        if late:
-            self.get_logger().warning(f'not acknowledged by every reader: {", ".join(late)}')
+        wait_for_acknowledgements((self._sensor_pub, *self._writers.values()), self.get_logger())
         rclpy.try_shutdown()
 
     def close(self) -> None:

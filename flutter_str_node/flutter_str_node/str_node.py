@@ -139,9 +139,7 @@ class StrNode(Node):
 
     def close(self) -> None:
         """Wait until the readers have the last commands and states (rclpy still runs)."""
-        late = wait_for_acknowledgements((self._command_pub, self._state_pub))
-        if late:
-            self.get_logger().warning(f'not acknowledged by every reader: {", ".join(late)}')
+        wait_for_acknowledgements((self._command_pub, self._state_pub), self.get_logger())
 
     # -- parameters -------------------------------------------------------------------------
     def _declare_parameters(self) -> None:

@@ -158,9 +158,9 @@ class SupervisorNode(Node):
 
     def close(self) -> None:
         """Wait until the readers have the last status and events (rclpy still runs)."""
-        late = wait_for_acknowledgements((self._status_pub, self._event_pub, self._release_pub))
-        if late:
-            self.get_logger().warning(f'not acknowledged by every reader: {", ".join(late)}')
+        wait_for_acknowledgements(
+            (self._status_pub, self._event_pub, self._release_pub), self.get_logger()
+        )
 
     # -- inputs -----------------------------------------------------------------------------
     def _on_sample(self, msg: ModalSensorSample) -> None:
