@@ -165,13 +165,19 @@ def run_node(factory: Callable[[], Node], args: Sequence[str] | None = None) -> 
 def tear_down(node: Node | None, executor: Executor | None, exit_code: int) -> None:
     """Stop the executor, destroy the node and shut rclpy down, within a bounded time.
 
-    Call it after the node's own data is safe (bags closed, logs written): rclpy 7.1.6 can
-    deadlock destroying a node's entities after its EventsExecutor stopped (seen here in
-    about 1 of 40 shutdowns), and the process then ends with ``exit_code`` after
-    ``TEARDOWN_TIMEOUT_S``.
+    Call it after the node's own data is safe (acknowledgements waited for, bags closed):
+    rclpy 7.1.6 can hang destroying a node after its EventsExecutor stopped (seen in about
+    1 of 40 shutdowns, in the executor's ``wake()`` that each destroyed entity calls). The
+    node is therefore detached from the executor first, so that nothing wakes it. Should the
+    tear-down hang anyway, the process ends with ``exit_code`` after ``TEARDOWN_TIMEOUT_S``;
+    a hang that holds the GIL also stops that timer, and faulthandler's own thread then ends
+    the process 2 s later with exit code 1 and every thread's stack in the log.
     """
     watchdog = _exit_if_stuck(exit_code, TEARDOWN_TIMEOUT_S)
+    faulthandler.dump_traceback_later(TEARDOWN_TIMEOUT_S + 2.0, exit=True)
     try:
+        if node is not None and executor is not None:
+            node.executor = None  # removes it from the executor, whose wake() can hang
         if executor is not None:
             executor.shutdown()
         if node is not None:
@@ -179,3 +185,4 @@ def tear_down(node: Node | None, executor: Executor | None, exit_code: int) -> N
     finally:
         rclpy.try_shutdown()
         watchdog.cancel()
+        faulthandler.cancel_dump_traceback_later()
