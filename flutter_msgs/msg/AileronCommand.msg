@@ -22,3 +22,7 @@ bool saturated
 
 # Controller mode that produced this command (MODE_* above).
 uint8 mode
+
+# True when the STR's health monitor has the law on its fallback (the last known-good
+# theta) instead of the current estimate; see StrState.health.
+bool fallback

@@ -21,3 +21,13 @@ string loss_action
 
 # The command the plant is applying now [rad].
 float64 applied_command
+
+# Structural limit of the simulated wing: |y| beyond it means the wing has failed [g]
+# (full-order plant: the same bound on the modal sensor). 0 = no limit.
+float64 structural_limit
+# True once |y| crossed structural_limit (or y became non-finite): the run is declared
+# diverged at divergence_sample / divergence_time and the plant stops.
+bool diverged
+# Sample index and simulated time at which the run diverged; -1 and NaN while it has not.
+int64 divergence_sample
+float64 divergence_time

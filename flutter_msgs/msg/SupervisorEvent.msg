@@ -6,6 +6,9 @@ uint8 ACTION_DIVERGENCE = 2       # divergence watch raised (rms y growing or sa
 uint8 ACTION_RECOVERED = 3        # divergence watch cleared
 uint8 ACTION_CONTROLLER_LOST = 4  # no command from the STR within the timeout
 uint8 ACTION_CONTROLLER_BACK = 5  # commands resumed
+uint8 ACTION_STR_FALLBACK = 6     # the STR's health monitor put the law on its fallback
+uint8 ACTION_STR_RESUMED = 7      # the STR took its estimate back (adaptation re-entered)
+uint8 ACTION_DIVERGED = 8         # the plant crossed its structural limit: the run diverged
 
 std_msgs/Header header
 
