@@ -28,6 +28,7 @@ if TYPE_CHECKING:
 
 __all__ = [
     'EXECUTORS',
+    'EXIT_DIVERGED',
     'StopRequest',
     'executor_name',
     'make_executor',
@@ -37,6 +38,9 @@ __all__ = [
 
 SHUTDOWN_POLL_S = 0.2  # longest an idle node waits before it checks for shutdown
 TEARDOWN_TIMEOUT_S = 3.0  # longest the rclpy tear-down may take after the node closed
+#: Exit code of a plant whose run ended because the wing crossed its structural limit: a
+#: finding about the loop, not a fault of the process (the runner reports it as a verdict).
+EXIT_DIVERGED = 3
 
 #: Executors a node can spin with, chosen by the FLUTTER_EXECUTOR environment variable.
 #: The default is rclpy's EventsExecutor: on this project's benchmark it halved the CPU of
