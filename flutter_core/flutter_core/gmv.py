@@ -20,6 +20,7 @@ coefficient norms instead, see :func:`paper_variance_ratios`).
 
 from __future__ import annotations
 
+import cmath
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -40,7 +41,16 @@ __all__ = [
     "lambda_for_control_rms",
     "paper_pole_formula",
     "paper_variance_ratios",
+    "quadratic_radius",
 ]
+
+
+def quadratic_radius(c0: float, c1: float, c2: float) -> float:
+    """Largest root modulus of ``c0 z^2 + c1 z + c2`` (``inf`` if ``c0 == 0``)."""
+    if c0 == 0.0:
+        return math.inf
+    disc = cmath.sqrt(c1 * c1 - 4.0 * c0 * c2)
+    return max(abs((-c1 + disc) / (2.0 * c0)), abs((-c1 - disc) / (2.0 * c0)))
 
 
 class ClosedLoopStatistics(NamedTuple):

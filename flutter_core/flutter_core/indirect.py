@@ -44,7 +44,6 @@ true parameters. ``probe_rms > 0`` adds a white probe that restores identifiabil
 
 from __future__ import annotations
 
-import cmath
 import math
 from typing import NamedTuple
 
@@ -54,7 +53,7 @@ from numpy.typing import NDArray
 from scipy.linalg import solve_discrete_lyapunov
 
 from .errors import ConfigurationError, NonFiniteInputError
-from .gmv import GmvDesign
+from .gmv import GmvDesign, quadratic_radius
 from .models import ArmaxModel, innovation_model
 from .rls import RecursiveLeastSquares
 from .selftuner import ControllerMode, StrConfig, initial_covariance
@@ -85,14 +84,6 @@ class IndirectStep(NamedTuple):
     mode: ControllerMode
     adapting: bool
     law_kept: bool
-
-
-def quadratic_radius(c0: float, c1: float, c2: float) -> float:
-    """Largest root modulus of ``c0 z^2 + c1 z + c2`` (``inf`` if ``c0 == 0``)."""
-    if c0 == 0.0:
-        return math.inf
-    disc = cmath.sqrt(c1 * c1 - 4.0 * c0 * c2)
-    return max(abs((-c1 + disc) / (2.0 * c0)), abs((-c1 - disc) / (2.0 * c0)))
 
 
 def _tuple6(v: Array) -> Estimate:

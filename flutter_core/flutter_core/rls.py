@@ -24,7 +24,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from .errors import ConfigurationError, FlutterCoreError, NonFiniteInputError
 
-__all__ = ["RecursiveLeastSquares", "rls_operation_count"]
+__all__ = ["RecursiveLeastSquares", "rls_implementation_operation_count", "rls_operation_count"]
 
 
 def _check_beta(beta: float) -> float:
@@ -153,8 +153,13 @@ class RecursiveLeastSquares:
         """``x' theta``."""
         return float(np.asarray(x, dtype=float) @ self._theta)
 
-    def update(self, x: ArrayLike, target: float) -> float:
+    def update(self, x: ArrayLike, target: float, weight: float = 1.0) -> float:
         """Process one datum; return the a-priori prediction error ``target - x' theta``.
+
+        ``weight`` ``q`` in ``(0, 1]`` weights the datum's squared error in the cost (the
+        weighted update ``K = q P x / (beta + q x' P x)``, ``P <- (P - K x' P) / beta``);
+        :mod:`flutter_core.robust` gives Huber weights. ``q = 1`` is the plain update, bit
+        for bit.
 
         Raises
         ------
@@ -170,10 +175,13 @@ class RecursiveLeastSquares:
         # Python-level checks: ~10x cheaper than numpy reductions for n = 4.
         if not (math.isfinite(target) and all(math.isfinite(v) for v in xv.tolist())):
             raise NonFiniteInputError("RLS update rejected a non-finite regressor or target")
+        if not 0.0 < weight <= 1.0:
+            raise ConfigurationError(f"RLS weight must be in (0, 1], got {weight}")
         px = self._p @ xv
-        denom = self._beta + float(xv @ px)
+        qpx = px if weight == 1.0 else px * weight
+        denom = self._beta + float(xv @ qpx)
         error = target - float(xv @ self._theta)
-        gain = px / denom
+        gain = qpx / denom
         theta = self._theta + gain * error
         p = (self._p - gain[:, None] * px[None, :]) / self._beta
         p = 0.5 * (p + p.T)
@@ -191,12 +199,29 @@ class RecursiveLeastSquares:
 
 
 def rls_operation_count(n: int) -> tuple[int, int]:
-    """Multiplications and divisions of one update of :class:`RecursiveLeastSquares`.
+    """Multiplications and divisions of one update of the *algorithm*, at its cheapest.
 
     Counting ``P x`` (``n^2``), ``x' P x`` (``n``), the gain (one division for
     ``1/(beta + x'Px)`` and ``n`` products), ``x' theta`` (``n``), ``K e`` (``n``), the
     symmetric ``K (P x)'`` (``n(n+1)/2``) and the scaling by the precomputed ``1/beta``
     (``n(n+1)/2``): ``2 n^2 + 5 n`` multiplications and one division. ``n = 3`` (the paper's
-    footnote-3 case ``C = 1``) gives 33, ``n = 4`` gives 52.
+    footnote-3 case ``C = 1``) gives 33, ``n = 4`` gives 52. This is what a hand-coded
+    flight implementation would do; :func:`rls_implementation_operation_count` counts what
+    :meth:`RecursiveLeastSquares.update` does.
     """
     return 2 * n * n + 5 * n, 1
+
+
+def rls_implementation_operation_count(n: int, *, weighted: bool = False) -> tuple[int, int]:
+    """Multiplications and divisions :meth:`RecursiveLeastSquares.update` performs.
+
+    It favours clarity over the minimum: ``P x`` (``n^2``), ``x' P x`` and ``x' theta``
+    (``n`` each), ``n`` divisions for the gain ``P x / denom``, ``K e`` (``n``), the full outer
+    product ``K (P x)'`` (``n^2``), ``n^2`` divisions by ``beta`` and the symmetrisation
+    ``(P + P')/2`` (``n^2`` products): ``3 n^2 + 3 n`` multiplications and ``n^2 + n``
+    divisions, plus ``n`` products for a weight ``q != 1`` (and ``n^2`` when the trace bound
+    acts). ``n = 4``: 60 and 20. At numpy's per-call overhead for ``n = 4`` the difference to
+    :func:`rls_operation_count` costs nothing measurable; on a flight computer it would.
+    """
+    mults = 3 * n * n + 3 * n + (n if weighted else 0)
+    return mults, n * n + n

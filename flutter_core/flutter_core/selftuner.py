@@ -2,14 +2,25 @@ r"""The self-tuning regulator of Section II, (2.22)-(2.28).
 
 Per sample ``t`` (:meth:`SelfTuningRegulator.step`):
 
+0. the plausibility gate (:mod:`.plausibility`) judges ``y_t``; a non-finite, out-of-range or
+   too-fast sample is *gated*: the law and the history use the STR's one-step prediction
+   ``x~_{t-1}' theta + b0_bar u_{t-1}`` in its place, and no RLS update sees it (neither as
+   the target now nor in the regressor of the next two steps);
 1. ``phi~_t = y_t - b0_bar u_{t-1}`` (2.24) with the *applied* (saturated) ``u_{t-1}``;
 2. RLS update of ``theta~ = [f0, f1, g1/g0_bar, g2/g0_bar]`` with regressor
    ``x~_{t-1} = [y_{t-1}, y_{t-2}, g0_bar u_{t-2}, g0_bar u_{t-3}]`` (2.25)-(2.27), only in
-   :attr:`ControllerMode.ADAPTIVE`;
-3. ``u_t = -x~_t' theta~ / g0_bar`` (2.28), saturated to ``+/- actuator_limit``.
+   :attr:`ControllerMode.ADAPTIVE`, weighted by the Huber weight of its prediction error
+   (:mod:`.robust`);
+3. the health monitor (:mod:`.str_health`) checks the estimate and may put the law on the
+   last known-good ``theta`` (fallback) until the re-learning estimate is healthy again;
+4. ``u_t = -x~_t' theta~ / g0_bar`` (2.28), saturated to ``+/- actuator_limit``.
 
 ``g0_bar = b0_bar + lambda'^2 / b0_bar``. The regressor history is kept in every mode, so
-switching from ``FIXED_GAIN`` (or ``OPEN_LOOP``) to ``ADAPTIVE`` is bumpless.
+switching from ``FIXED_GAIN`` (or ``OPEN_LOOP``) to ``ADAPTIVE`` is bumpless. Every finite or
+non-finite ``y`` is answered with a finite command within the limit.
+
+:meth:`StrConfig.paper_algorithm` switches the three safeguards (gate, robust weight, health
+monitor) and the trace bound off: the paper's raw algorithm.
 """
 
 from __future__ import annotations
@@ -22,7 +33,7 @@ from typing import NamedTuple
 import numpy as np
 from numpy.typing import NDArray
 
-from .errors import ConfigurationError, NonFiniteInputError
+from .errors import ConfigurationError, FlutterCoreError
 from .gmv import GmvDesign, closed_loop_statistics
 from .models import (
     DEFAULT_NOISE,
@@ -31,7 +42,10 @@ from .models import (
     NoiseIntensities,
     innovation_model,
 )
+from .plausibility import GateVerdict, PlausibilityGate
 from .rls import RecursiveLeastSquares
+from .robust import DEFAULT_HUBER_K, DEFAULT_REJECT_K, RobustErrorScale, huber_weight
+from .str_health import HealthLimits, HealthMonitor, HealthReason, implied_pole_radius
 
 __all__ = [
     "DEFAULT_LAMBDA_PRIME",
@@ -102,9 +116,24 @@ class StrConfig:
     actuator_limit : float
         Saturation of the applied control in rad (> 0).
     noise : NoiseIntensities
-        Disturbance intensities assumed for ``P~_0``.
+        Disturbance intensities assumed for ``P~_0`` and for the initial error scale.
     release_beta_min : float
         Floor of the stores-release schedule ``beta_p = 1 - 1/(p+1)``, in ``(0, beta]``.
+    dt : float
+        Sample interval [s] (the design model's; the gate's rate bound is per second).
+    y_limit : float
+        Plausibility gate: physical range ``|y| <= y_limit`` [g] (``inf``: off).
+    rate_limit : float
+        Plausibility gate: rate bound [g/s] (``inf``: off).
+    huber_k : float
+        Huber threshold of the robust RLS weight in error scales; 0 = plain RLS.
+    reject_k : float
+        Errors beyond this many scales get weight 0 and keep their sample out of the next two
+        regressors too (the modified Huber function of :mod:`.robust`); 0 = off.
+    scale_window : int
+        Samples of the median error scale (:class:`~flutter_core.robust.RobustErrorScale`).
+    health : HealthLimits or None
+        Health-monitor bounds (``None``: no monitor, the law always uses the estimate).
     """
 
     design_model: ArmaxModel = NOMINAL_DESIGN_MODEL
@@ -117,6 +146,27 @@ class StrConfig:
     actuator_limit: float = 0.1
     noise: NoiseIntensities = field(default=DEFAULT_NOISE)
     release_beta_min: float = 0.5
+    dt: float = 0.01
+    y_limit: float = 10.0
+    rate_limit: float = 300.0
+    huber_k: float = DEFAULT_HUBER_K
+    reject_k: float = DEFAULT_REJECT_K
+    scale_window: int = 15
+    health: HealthLimits | None = field(default_factory=HealthLimits)
+
+    @classmethod
+    def paper_algorithm(cls, **changes: object) -> StrConfig:
+        """The paper's raw STR: no gate, no robust weight, no health monitor, no trace bound."""
+        raw: dict[str, object] = {
+            "trace_limit": None,
+            "y_limit": math.inf,
+            "rate_limit": math.inf,
+            "huber_k": 0.0,
+            "reject_k": 0.0,
+            "health": None,
+        }
+        raw.update(changes)
+        return cls(**raw)  # type: ignore[arg-type]
 
     def __post_init__(self) -> None:
         if not isinstance(self.design_model, ArmaxModel) or self.design_model.delay != 1:
@@ -159,6 +209,27 @@ class StrConfig:
             )
         if not isinstance(self.noise, NoiseIntensities):
             raise ConfigurationError("StrConfig.noise must be NoiseIntensities")
+        _finite("dt", self.dt)
+        if self.dt <= 0.0:
+            raise ConfigurationError(f"StrConfig.dt must be > 0, got {self.dt}")
+        for name in ("y_limit", "rate_limit"):
+            value = float(getattr(self, name))
+            if math.isnan(value) or value <= 0.0:
+                raise ConfigurationError(f"StrConfig.{name} must be > 0 (inf: off), got {value}")
+        for name in ("huber_k", "reject_k"):
+            value = float(getattr(self, name))
+            _finite(name, value)
+            if value < 0.0:
+                raise ConfigurationError(f"StrConfig.{name} must be >= 0, got {value}")
+        if int(self.scale_window) != self.scale_window or self.scale_window < 3:
+            raise ConfigurationError("StrConfig.scale_window must be an integer >= 3")
+        if self.health is not None and not isinstance(self.health, HealthLimits):
+            raise ConfigurationError("StrConfig.health must be HealthLimits or None")
+
+    @property
+    def error_scale0(self) -> float:
+        """Initial robust error scale: the innovation standard deviation of the design model."""
+        return math.sqrt(innovation_model(self.design_model, self.noise).xi)
 
     @property
     def b0_value(self) -> float:
@@ -249,9 +320,14 @@ class StrStep(NamedTuple):
     """Result of one :meth:`SelfTuningRegulator.step`.
 
     ``theta`` is the vector the control law used at this step (``theta~_0`` in ``FIXED_GAIN``,
-    the current estimate otherwise); ``prediction_error`` is the estimator's a-priori error
-    ``phi~_t - x~_{t-1}' theta_hat``; ``beta``, ``p_trace`` and ``p_diagonal`` describe the
-    estimator after this step; ``adapting`` tells whether an RLS update was made.
+    the fallback ``theta`` while the health monitor holds it, the current estimate otherwise);
+    ``prediction_error`` is the estimator's a-priori error ``phi~_t - x~_{t-1}' theta_hat``;
+    ``beta``, ``p_trace`` and ``p_diagonal`` describe the estimator after this step;
+    ``adapting`` tells whether an RLS update was made. ``gate`` is the plausibility verdict on
+    ``y_t`` (``y_used`` is what the law used: ``y_t``, or the prediction when gated);
+    ``update_weight`` the Huber weight of the update (0 without one) and ``error_scale`` the
+    robust error scale; ``fallback``, ``health_reason`` (of the last fallback), ``fallbacks``
+    and ``pole_radius`` (implied by the estimate) come from the health monitor.
     """
 
     index: int
@@ -265,6 +341,20 @@ class StrStep(NamedTuple):
     p_diagonal: tuple[float, float, float, float]
     mode: ControllerMode
     adapting: bool
+    gate: GateVerdict = GateVerdict.ACCEPTED
+    y_used: float = 0.0
+    gated_samples: int = 0
+    update_weight: float = 0.0
+    error_scale: float = 0.0
+    fallback: bool = False
+    health_reason: HealthReason = HealthReason.NONE
+    fallbacks: int = 0
+    pole_radius: float = 0.0
+
+    @property
+    def gated(self) -> bool:
+        """True when ``y_t`` was replaced by the prediction."""
+        return self.gate is not GateVerdict.ACCEPTED
 
 
 class StrState(NamedTuple):
@@ -305,18 +395,25 @@ class SelfTuningRegulator:
             raise ConfigurationError("config must be a StrConfig")
         self._config = config
         self._mode = ControllerMode(mode)
+        self._p0 = initial_covariance(config)
         self._rls = RecursiveLeastSquares(
             4,
             forgetting_factor=config.beta,
-            p0=initial_covariance(config),
+            p0=self._p0,
             theta0=config.initial_theta,
             trace_limit=config.trace_limit,
         )
-        self._y = [0.0, 0.0]  # y_{t-1}, y_{t-2}
+        self._y = [0.0, 0.0]  # y_{t-1}, y_{t-2} as the law used them
         self._u = [0.0, 0.0, 0.0]  # applied u_{t-1}, u_{t-2}, u_{t-3}
         self._index = 0
         self._release_step: int | None = None
         self._theta0 = config.initial_theta
+        self._gate = PlausibilityGate(
+            y_limit=config.y_limit, rate_limit=config.rate_limit, dt=config.dt
+        )
+        self._tainted = 0  # coming steps whose regressor holds a substituted sample
+        self._scale = RobustErrorScale(config.scale_window, config.error_scale0)
+        self._health = None if config.health is None else HealthMonitor(config.health, self._theta0)
 
     # -- properties -------------------------------------------------------------------------
     @property
@@ -404,6 +501,7 @@ class SelfTuningRegulator:
         old = self._config
         theta = self._rls.theta
         p = self._rls.covariance
+        p0 = self._p0  # what the health monitor restarts the estimator with
         if config.theta0 != old.theta0:
             theta = np.array(config.initial_theta)
         elif config.g0_bar != old.g0_bar:
@@ -411,53 +509,77 @@ class SelfTuningRegulator:
             theta[2:] *= s
             d = np.array([1.0, 1.0, 1.0 / s, 1.0 / s])
             p = p / np.outer(d, d)
+            p0 = p0 / np.outer(d, d)
         if (
             config.p0_choice != old.p0_choice
             or config.noise != old.noise
             or config.design_model != old.design_model
         ):
-            p = initial_covariance(config)
+            p = p0 = initial_covariance(config)
         rls = RecursiveLeastSquares(
             4, forgetting_factor=config.beta, p0=p, theta0=theta, trace_limit=config.trace_limit
         )
         self._config, self._rls = config, rls
         self._theta0 = config.initial_theta
+        self._p0 = p0
+        self._gate.set_limits(y_limit=config.y_limit, rate_limit=config.rate_limit, dt=config.dt)
+        if config.scale_window != old.scale_window:
+            self._scale = RobustErrorScale(config.scale_window, self._scale.scale)
+        if config.health != old.health or config.theta0 != old.theta0:
+            # New bounds or a new design: the monitor starts over from the new theta~_0.
+            self._health = (
+                None if config.health is None else HealthMonitor(config.health, self._theta0)
+            )
 
     def step(self, y: float) -> StrStep:
         """Process ``y_t`` and return ``u_t`` (see the module docstring).
 
-        Raises
-        ------
-        NonFiniteInputError
-            If ``y`` is NaN or infinite; no state is changed.
+        Never raises for a measurement: a non-finite or implausible ``y`` is gated and
+        answered from the prediction, a failed RLS update is a health event.
         """
         y = float(y)
-        if not math.isfinite(y):
-            raise NonFiniteInputError(f"STR rejected non-finite measurement y={y}")
         cfg = self._config
         g0 = cfg.g0_bar
         y1, y2 = self._y
         u1, u2, u3 = self._u
         beta = self.beta
         x_prev = np.array([y1, y2, g0 * u2, g0 * u3])
+        law_theta = self._law_theta()
+        verdict = self._gate.check(y)
+        if verdict is not GateVerdict.ACCEPTED:
+            th = law_theta
+            y = th[0] * y1 + th[1] * y2 + g0 * (th[2] * u2 + th[3] * u3) + cfg.b0_value * u1
+            self._tainted = 3  # this target and the next two regressors hold the substitute
         phi = y - cfg.b0_value * u1
-        adapting = self._mode is ControllerMode.ADAPTIVE and self._index >= self._WARMUP
+        error = phi - self._rls.predict(x_prev)
+        if cfg.reject_k > 0.0 and abs(error) > cfg.reject_k * self._scale.scale:
+            # A gross error (weight 0 of the modified Huber function): neither this target
+            # nor the two regressors that will hold this y may reach the estimator, where
+            # its leverage x'Px would defeat any error weight.
+            self._tainted = 3
+        clean = self._tainted == 0
+        adapting = self._mode is ControllerMode.ADAPTIVE and self._index >= self._WARMUP and clean
+        weight = 0.0
         if adapting:
+            weight = huber_weight(error, self._scale.scale, cfg.huber_k)
             self._rls.set_forgetting_factor(beta)
-            error = self._rls.update(x_prev, phi)
-        else:
-            error = phi - self._rls.predict(x_prev)
-        if self._mode is ControllerMode.FIXED_GAIN:
-            # The constant-gain law of the nominal design; the estimate is kept for ADAPTIVE.
-            th0, th1, th2, th3 = self._theta0
-        else:
-            th0, th1, th2, th3 = self._rls.theta.tolist()
+            try:
+                self._rls.update(x_prev, phi, weight)
+                update_ok = True
+            except FlutterCoreError:  # overflow: state untouched, the monitor decides
+                update_ok = False
+            self._watch_health(error, update_ok)
+        if clean:
+            self._scale.update(error)
+        self._tainted = max(0, self._tainted - 1)
+        th0, th1, th2, th3 = self._law_theta()
         if self._mode is ControllerMode.OPEN_LOOP:
             u_cmd = 0.0
         else:
             u_cmd = -(th0 * y + th1 * y1 + g0 * (th2 * u1 + th3 * u2)) / g0
         lim = cfg.actuator_limit
-        u_app = min(max(u_cmd, -lim), lim)
+        # A NaN command (inf - inf in an overflowing law) must not reach the actuator.
+        u_app = min(max(u_cmd, -lim), lim) if not math.isnan(u_cmd) else 0.0
         self._y = [y, y1]
         self._u = [u_app, u1, u2]
         index = self._index
@@ -467,6 +589,7 @@ class SelfTuningRegulator:
             if self.beta >= cfg.beta:
                 self._release_step = None
         diag = self._rls.covariance_diagonal
+        health = self._health
         return StrStep(
             index=index,
             u_commanded=u_cmd,
@@ -479,4 +602,48 @@ class SelfTuningRegulator:
             p_diagonal=(diag[0], diag[1], diag[2], diag[3]),
             mode=self._mode,
             adapting=adapting,
+            gate=verdict,
+            y_used=y,
+            gated_samples=self._gate.rejected,
+            update_weight=weight,
+            error_scale=self._scale.scale,
+            fallback=health is not None and health.in_fallback,
+            health_reason=HealthReason.NONE if health is None else health.reason,
+            fallbacks=0 if health is None else health.fallbacks,
+            pole_radius=self.implied_pole_radius,
         )
+
+    @property
+    def implied_pole_radius(self) -> float:
+        """Largest closed-loop pole modulus the current estimate implies (:mod:`.str_health`)."""
+        return implied_pole_radius(self.theta, q0=self._config.q0_bar, g0=self._config.g0_bar)
+
+    @property
+    def in_fallback(self) -> bool:
+        """True while the health monitor has the law on the last known-good ``theta``."""
+        return self._health is not None and self._health.in_fallback
+
+    def _law_theta(self) -> tuple[float, float, float, float]:
+        """The ``theta`` the control law uses in the current mode and health state."""
+        if self._mode is ControllerMode.FIXED_GAIN:
+            # The constant-gain law of the nominal design; the estimate is kept for ADAPTIVE.
+            return self._theta0
+        if self._health is not None and self._health.in_fallback:
+            return self._health.fallback_theta
+        return self.theta
+
+    def _watch_health(self, error: float, update_ok: bool) -> None:
+        """Run the health monitor on the estimate after an adaptive step."""
+        monitor = self._health
+        if monitor is None:
+            return
+        theta = self.theta
+        reason = monitor.assess(
+            theta=theta,
+            p_diagonal=self._rls.covariance_diagonal,
+            prediction_error=error,
+            pole_radius=self.implied_pole_radius,
+            update_ok=update_ok,
+        )
+        if monitor.observe(theta, reason):
+            self._rls.reset(theta=monitor.fallback_theta, p=self._p0)

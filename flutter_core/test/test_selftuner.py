@@ -8,7 +8,7 @@ import math
 import numpy as np
 import pytest
 
-from flutter_core.errors import ConfigurationError, NonFiniteInputError
+from flutter_core.errors import ConfigurationError
 from flutter_core.flight import FlightCondition, ParameterVariation, reduced_model_at
 from flutter_core.gmv import GmvDesign
 from flutter_core.models import NOMINAL_DESIGN_MODEL, NoiseIntensities, discrete_intensities
@@ -99,15 +99,21 @@ def test_fixed_gain_after_adaptation_uses_nominal_law_and_keeps_estimate() -> No
     assert reg.theta == adapted  # estimate untouched, ADAPTIVE resumes from it
 
 
-def test_non_finite_measurement_rejected_without_state_change() -> None:
+def test_non_finite_measurement_is_gated_and_answered_from_the_prediction() -> None:
+    """NaN/inf never reach the estimator, and the STR still answers with a finite command."""
     reg = SelfTuningRegulator(StrConfig(), mode=ControllerMode.ADAPTIVE)
     for y in (0.01, -0.02, 0.03, 0.01, 0.0):
         reg.step(y)
-    before = reg.state
     for bad in (math.nan, math.inf, -math.inf):
-        with pytest.raises(NonFiniteInputError):
-            reg.step(bad)
-        assert reg.state == before
+        before = reg.state
+        step = reg.step(bad)
+        assert step.gated
+        assert math.isfinite(step.u_applied)
+        assert abs(step.u_applied) <= reg.config.actuator_limit
+        assert reg.state.theta == before.theta
+        assert reg.state.covariance == before.covariance
+        assert math.isfinite(reg.state.y_history[0])
+        assert not step.adapting
 
 
 def test_saturation_uses_applied_control_in_regressor() -> None:

@@ -1,0 +1,105 @@
+r"""Outlier-robust weighting of the RLS update: Huber weights on a median-based error scale.
+
+The estimator (2.27) minimises :math:`\sum_i \beta^{t-i} e_i^2`, so one large prediction error
+moves the estimate without bound. A Huber M-estimate (Huber, "Robust estimation of a location
+parameter", Ann. Math. Statist. 35, 1964) replaces the square beyond ``k s`` by a linear
+penalty; its recursive form is the weighted RLS update with the weight
+
+.. math::
+
+    q_t = \min\left(1, \frac{k\,s_t}{|e_t|}\right),
+
+that is, the recursive least M-estimate (RLM) filter of Zou, Chan & Ng, "A recursive least
+M-estimate algorithm for robust adaptive filtering in impulsive noise", IEEE Signal
+Processing Letters 7(11), 2000, with Huber's monotone weight. Its scale ``s_t`` is, as there,
+the median of the last ``window`` absolute errors, made consistent for Gaussian errors by the
+MAD factor 1.4826. (Zou et al. also multiply by ``1 + 5/(window - 1)``, Rousseeuw & Leroy's
+small-sample factor for least-median-of-squares *regression*; for the median of plain errors
+it biases the scale high: 1.39 sigma for a window of 15, measured in
+``flutter_core/test/test_robust.py``, so it is left out.) One outlier cannot move a median,
+so the threshold the outlier is judged against is the one of the clean data before it; a
+genuine, lasting change of the error level moves the median within ``window/2`` samples.
+
+``k = 2.576`` (the 99 % point of the normal distribution, Zou et al.'s choice) leaves Gaussian
+errors untouched but for 1 % of samples, which it only down-weights; the cost of that on clean
+data is measured in ``docs/str-safety.md``.
+
+**Gross errors.** Zou et al.'s *modified* Huber function gives weight 0 beyond a second
+threshold. Here that matters more than in a plain filter: the regressor is a delay line of the
+measurement, so an outlier ``y_t`` returns in the next two regressors with a leverage
+``x' P x`` hundreds of times the usual, and a weighted update with a large leverage moves the
+estimate by a full projection whatever its weight. An error beyond ``reject_k`` scales
+(default 20: healthy adaptation, stores release included, stayed below 11, see
+``docs/str-safety.md``) therefore keeps its sample out of the estimator entirely: from this
+update and the next two.
+"""
+
+from __future__ import annotations
+
+import math
+from collections import deque
+
+from .errors import ConfigurationError
+
+__all__ = [
+    "DEFAULT_HUBER_K",
+    "DEFAULT_REJECT_K",
+    "MAD_CONSISTENCY",
+    "RobustErrorScale",
+    "huber_weight",
+]
+
+#: Huber threshold in units of the error scale: the 99 % point of N(0, 1).
+DEFAULT_HUBER_K = 2.576
+#: Gross-error threshold in units of the error scale (weight 0 beyond it).
+DEFAULT_REJECT_K = 20.0
+#: ``1 / Phi^-1(3/4)``: median(|e|) times this is sigma for Gaussian e.
+MAD_CONSISTENCY = 1.4826
+
+
+def huber_weight(error: float, scale: float, k: float) -> float:
+    """Weight ``min(1, k scale / |error|)`` of one datum (1 when ``k <= 0``: plain RLS)."""
+    bound = k * scale
+    if k <= 0.0 or abs(error) <= bound:
+        return 1.0
+    return bound / abs(error)
+
+
+class RobustErrorScale:
+    """Running robust scale of the prediction error: consistent MAD over a sliding window.
+
+    Parameters
+    ----------
+    window : int
+        Number of recent errors the median is taken over (>= 3).
+    initial : float
+        Scale before any error is seen [units of the error], e.g. the innovation standard
+        deviation of the design model; the window starts full of errors of that scale.
+    """
+
+    def __init__(self, window: int, initial: float) -> None:
+        if int(window) != window or window < 3:
+            raise ConfigurationError(
+                f"RobustErrorScale.window must be an integer >= 3, got {window}"
+            )
+        if not (math.isfinite(initial) and initial > 0.0):
+            raise ConfigurationError(f"RobustErrorScale.initial must be > 0, got {initial}")
+        self._factor = MAD_CONSISTENCY
+        median_abs = initial / self._factor
+        self._errors: deque[float] = deque([median_abs] * int(window), maxlen=int(window))
+        self._scale = float(initial)
+
+    @property
+    def scale(self) -> float:
+        """Current scale ``s_t``."""
+        return self._scale
+
+    def update(self, error: float) -> float:
+        """Add one error (non-finite ones count as +inf) and return the new scale."""
+        self._errors.append(abs(error) if math.isfinite(error) else math.inf)
+        ordered = sorted(self._errors)
+        n = len(ordered)
+        mid = ordered[n // 2] if n % 2 else 0.5 * (ordered[n // 2 - 1] + ordered[n // 2])
+        if math.isfinite(mid) and mid > 0.0:
+            self._scale = self._factor * mid
+        return self._scale
