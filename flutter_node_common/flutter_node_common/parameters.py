@@ -7,9 +7,11 @@ from typing import TYPE_CHECKING, Any
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
 
 if TYPE_CHECKING:
+    from rcl_interfaces.msg import SetParametersResult
     from rclpy.node import Node
+    from rclpy.parameter import Parameter
 
-__all__ = ['declare', 'float_range', 'int_range']
+__all__ = ['LoggedParameterChanges', 'declare', 'float_range', 'int_range']
 
 
 def float_range(low: float, high: float) -> FloatingPointRange:
@@ -41,3 +43,33 @@ def declare(
     elif isinstance(value_range, IntegerRange):
         descriptor.integer_range = [value_range]
     return node.declare_parameter(name, default, descriptor).value
+
+
+class LoggedParameterChanges:
+    """Node mixin: every refused parameter change leaves a WARN line with its reason.
+
+    rclpy checks ranges and ``read_only`` before any of the node's callbacks run and only
+    returns the refusal to the caller; without this the node's own log would not show it.
+    Put it before ``Node`` in the bases (``class StrNode(LoggedParameterChanges, Node)``).
+    """
+
+    def set_parameters(self, parameter_list: list[Parameter]) -> list[SetParametersResult]:
+        """``Node.set_parameters``, logging each refusal."""
+        results = super().set_parameters(parameter_list)  # type: ignore[misc]
+        for parameter, result in zip(parameter_list, results, strict=False):
+            if not result.successful:
+                self._log_refusal([parameter], result)
+        return results
+
+    def set_parameters_atomically(self, parameter_list: list[Parameter]) -> SetParametersResult:
+        """``Node.set_parameters_atomically``, logging a refusal."""
+        result = super().set_parameters_atomically(parameter_list)  # type: ignore[misc]
+        if not result.successful:
+            self._log_refusal(parameter_list, result)
+        return result
+
+    def _log_refusal(self, parameters: list[Parameter], result: SetParametersResult) -> None:
+        names = ', '.join(f'{p.name}={p.value!r}' for p in parameters)
+        self.get_logger().warning(  # type: ignore[attr-defined]
+            f'parameter change refused ({names}): {result.reason}'
+        )

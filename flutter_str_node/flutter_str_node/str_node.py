@@ -3,22 +3,24 @@
 Subscribes to the modal sensor, calls ``flutter_core.SelfTuningRegulator.step`` and publishes
 the aileron command and the STR state. All mathematics lives in flutter_core; this node holds
 parameters, QoS and messages.
+
+Every sensor sample that is not a duplicate or a replay (sequence not above the last one) is
+answered with a finite command within the actuator limit: an implausible ``y`` is gated by the
+core and answered from its prediction. The health of the estimator (gated samples, fallback)
+is published in ``StrState``, on ``AileronCommand.fallback`` and on ``/diagnostics``.
 """
 
 from __future__ import annotations
 
-import math
+import time
 from typing import TYPE_CHECKING
 
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.node import Node
+from rclpy.parameter import Parameter
 
-from flutter_core import (
-    ConfigurationError,
-    ControllerMode,
-    FlutterCoreError,
-    SelfTuningRegulator,
-)
+from flutter_core import ConfigurationError, ControllerMode, SelfTuningRegulator
 from flutter_core.str_parameters import (
     CONFIG_PARAMETERS,
     P0_NAMES,
@@ -30,19 +32,20 @@ from flutter_msgs.msg import AileronCommand, ModalSensorSample, StoresReleaseEve
 from flutter_msgs.srv import SetControllerMode
 from flutter_node_common.graph import (
     AILERON_COMMAND,
+    DIAGNOSTICS_TOPIC,
     MODAL_SENSOR,
     SET_CONTROLLER_MODE_SERVICE,
     STORES_RELEASE,
     STR_STATE,
     qos_for,
 )
-from flutter_node_common.parameters import declare, float_range
+from flutter_node_common.parameters import LoggedParameterChanges, declare, float_range, int_range
 from flutter_node_common.publishing import GuardedPublisher, wait_for_acknowledgements
 from flutter_node_common.readers import ReaderGate, declare_expected_readers
 from flutter_node_common.runtime import run_node
 
 if TYPE_CHECKING:
-    from rclpy.parameter import Parameter
+    from flutter_core.selftuner import StrStep
 
 __all__ = ['StrNode', 'main']
 
@@ -52,6 +55,9 @@ _MODE_TO_MSG = {
     ControllerMode.ADAPTIVE: AileronCommand.MODE_ADAPTIVE,
 }
 _MSG_TO_MODE = {value: mode for mode, value in _MODE_TO_MSG.items()}
+#: Wall time between two summary lines of dropped or gated samples [s]: a flood of bad
+#: samples costs one line per interval, not one per sample.
+LOG_SUMMARY_PERIOD_S = 1.0
 
 
 #: description, range enforced by rclpy, and further constraints, per parameter.
@@ -81,10 +87,44 @@ _PARAMETER_DOCS = {
     'design_a2': ('Design model a2 [-]', None, ''),
     'design_b0': ('Design model b0 [g/rad]', None, 'non-zero'),
     'design_b1': ('Design model b1 [g/rad]', None, ''),
+    'sample_rate': (
+        'Sample rate of the loop [Hz]; with the default design_* values the design model is '
+        'the published plant discretised at this rate (read-only)',
+        float_range(1.0, 5000.0),
+        '',
+    ),
+    'y_limit': ('Plausibility gate: physical range |y| <= y_limit [g]; 0 = off', None, '>= 0'),
+    'rate_limit': ('Plausibility gate: rate bound [g/s]; 0 = off', None, '>= 0'),
+    'huber_k': (
+        'Huber threshold of the robust RLS weight [error scales]; 0 = plain RLS',
+        float_range(0.0, 100.0),
+        '',
+    ),
+    'reject_k': (
+        'Gross-error threshold: weight 0, sample kept out of the estimator [error scales]; 0 = off',
+        float_range(0.0, 1e6),
+        '',
+    ),
+    'scale_window': ('Samples of the median error scale', int_range(3, 10000), ''),
+    'health_monitor': ('Health monitor with fallback to the last known-good theta', None, ''),
+    'health_theta_limit': ('Largest plausible |theta_i| [-]', float_range(1e-6, 1e12), ''),
+    'health_error_limit': ('Largest plausible prediction error [g]', float_range(1e-9, 1e12), ''),
+    'health_pole_limit': (
+        'Largest plausible implied closed-loop pole radius [-]',
+        float_range(1e-6, 1e12),
+        '',
+    ),
+    'health_good_dwell': ('Healthy steps that confirm a known-good theta', int_range(1, 10**7), ''),
+    'health_recovery_samples': (
+        'Healthy shadow steps in a row before adaptation re-enters after a fallback',
+        int_range(1, 10**7),
+        '',
+    ),
 }
+_READ_ONLY = frozenset({'sample_rate'})
 
 
-class StrNode(Node):
+class StrNode(LoggedParameterChanges, Node):
     """Adapter between DDS and the plain-Python self-tuning regulator."""
 
     def __init__(self) -> None:
@@ -96,6 +136,11 @@ class StrNode(Node):
         self._str = SelfTuningRegulator(config, mode=mode)
         self._last_sequence = -1
         self._rejected = 0
+        self._unlogged_rejected = 0
+        self._unlogged_gated = 0
+        self._next_summary = 0.0  # monotonic time of the next summary line
+        self._last_health: tuple[bool, int] = (False, 0)  # fallback, fallbacks
+        self._last_step: StrStep | None = None
         self._seen_releases: set[int] = set()
         self._samples_since_release = -1
         # Mode switches and releases wait for the sample they name (lockstep determinism).
@@ -125,8 +170,16 @@ class StrNode(Node):
             self._on_stores_release,
             qos_for(STORES_RELEASE),
         )
+        self._diagnostics_pub = GuardedPublisher(
+            self.create_publisher(
+                DiagnosticArray, DIAGNOSTICS_TOPIC.name, qos_for(DIAGNOSTICS_TOPIC)
+            ),
+            self.get_logger(),
+        )
         self.create_service(SetControllerMode, SET_CONTROLLER_MODE_SERVICE, self._on_set_mode)
         self.add_on_set_parameters_callback(self._validate_parameters)
+        self.add_post_set_parameters_callback(self._apply_parameters)
+        self.create_timer(1.0, self._publish_diagnostics)  # node clock: sim time in lockstep
         self.get_logger().info(
             f'STR: mode {mode.name}, lambda_prime {config.lambda_prime:g}, beta {config.beta:g},'
             f' P0 {config.p0_choice.name}, trace limit {config.trace_limit}'
@@ -153,40 +206,54 @@ class StrNode(Node):
                 description,
                 value_range=value_range,
                 constraints=constraints,
+                read_only=name in _READ_ONLY,
             )
 
     def _validate_parameters(self, parameters: list[Parameter]) -> SetParametersResult:
-        """Accept a change only if it gives a valid configuration; then apply it."""
-        changes = {p.name: p.value for p in parameters}
+        """Accept a change only if it gives a valid configuration (applied after the set)."""
         try:
-            mode = parse_mode(changes['mode']) if 'mode' in changes else None
-            if set(changes) & set(CONFIG_PARAMETERS):
-                values = {name: self.get_parameter(name).value for name in CONFIG_PARAMETERS}
-                values.update({k: v for k, v in changes.items() if k in CONFIG_PARAMETERS})
-                config = config_from_parameters(values)
-                self._str.reconfigure(config)
-            if mode is not None:
-                self._str.set_mode(mode)
+            self._config_after(parameters)
         except (ConfigurationError, ValueError, TypeError) as error:
-            self.get_logger().warning(f'parameter change rejected: {error}')
             return SetParametersResult(successful=False, reason=str(error))
         return SetParametersResult(successful=True)
 
+    def _apply_parameters(self, parameters: list[Parameter]) -> None:
+        """Post-set: the values are now the node's; rebuild the regulator's configuration."""
+        mode, config = self._config_after(parameters)
+        if config is not None:
+            self._str.reconfigure(config)
+        if mode is not None and mode is not self._str.mode:
+            self._set_mode(mode, self._last_sequence, sync_parameter=False)
+
+    def _config_after(
+        self, parameters: list[Parameter]
+    ) -> tuple[ControllerMode | None, object | None]:
+        """The mode and configuration these changes would give (raises if invalid)."""
+        changes = {p.name: p.value for p in parameters}
+        mode = parse_mode(changes['mode']) if 'mode' in changes else None
+        config = None
+        if set(changes) & set(CONFIG_PARAMETERS):
+            values = {name: self.get_parameter(name).value for name in CONFIG_PARAMETERS}
+            values.update({k: v for k, v in changes.items() if k in CONFIG_PARAMETERS})
+            for name in ('y_limit', 'rate_limit'):
+                if float(values[name]) < 0.0:
+                    raise ValueError(f'{name} must be >= 0 (0 = off), got {values[name]}')
+            config = config_from_parameters(values)
+        return mode, config
+
     # -- the loop ---------------------------------------------------------------------------
     def _on_sample(self, msg: ModalSensorSample) -> None:
-        if not math.isfinite(msg.y):
-            self._reject(msg, f'non-finite y = {msg.y}')
-            return
         if msg.sequence <= self._last_sequence:
-            self._reject(msg, f'out of order (last {self._last_sequence})')
+            # Duplicates and replays: counted, summarised, and cheap (a flood must not delay
+            # the real samples queued behind it).
+            self._rejected += 1
+            self._unlogged_rejected += 1
+            self._maybe_log_summary()
             return
         self._apply_due_events(msg.sequence)
-        try:
-            step = self._str.step(msg.y)
-        except FlutterCoreError as error:  # non-finite input or RLS breakdown: state untouched
-            self._reject(msg, str(error))
-            return
+        step = self._str.step(msg.y)  # never raises: bad y is gated and answered
         self._last_sequence = msg.sequence
+        self._last_step = step
         command = AileronCommand(
             sample_stamp=msg.header.stamp,
             sample_sequence=msg.sequence,
@@ -194,6 +261,7 @@ class StrNode(Node):
             applied=float(step.u_applied),
             saturated=bool(step.saturated),
             mode=_MODE_TO_MSG[step.mode],
+            fallback=bool(step.fallback),
         )
         command.header.stamp = self.get_clock().now().to_msg()
         command.header.frame_id = 'aileron'
@@ -210,15 +278,92 @@ class StrNode(Node):
             mode=_MODE_TO_MSG[step.mode],
             rejected_samples=self._rejected,
             late_events=self._late_events,
+            gated_samples=step.gated_samples,
+            sample_gated=step.gated,
+            update_weight=float(step.update_weight),
+            error_scale=float(step.error_scale),
+            health=StrState.HEALTH_FALLBACK if step.fallback else StrState.HEALTH_OK,
+            health_reason=step.health_reason.value,
+            fallbacks=step.fallbacks,
+            implied_pole_radius=float(step.pole_radius),
         )
         state.header = command.header
         self._state_pub.publish(state)
+        if step.gated:
+            self._unlogged_gated += 1
+            self._maybe_log_summary()
+        if (step.fallback, step.fallbacks) != self._last_health:
+            self._on_health_change(step)
 
-    def _reject(self, msg: ModalSensorSample, why: str) -> None:
-        self._rejected += 1
-        self.get_logger().warning(
-            f'sensor sample {msg.sequence} dropped: {why} ({self._rejected} dropped so far)'
+    def _maybe_log_summary(self) -> None:
+        """One line per LOG_SUMMARY_PERIOD_S with what was dropped and gated since the last."""
+        now = time.monotonic()
+        if now < self._next_summary:
+            return
+        self._next_summary = now + LOG_SUMMARY_PERIOD_S
+        parts = []
+        if self._unlogged_rejected:
+            parts.append(
+                f'{self._unlogged_rejected} duplicate or out-of-order sensor samples dropped '
+                f'(last sequence {self._last_sequence}; {self._rejected} in all)'
+            )
+        if self._unlogged_gated:
+            gated = self._last_step.gated_samples if self._last_step else 0
+            parts.append(
+                f'{self._unlogged_gated} implausible sensor samples gated and answered from '
+                f'the prediction ({gated} in all)'
+            )
+        self._unlogged_rejected = self._unlogged_gated = 0
+        if parts:
+            self.get_logger().warning('; '.join(parts))
+
+    def _on_health_change(self, step: StrStep) -> None:
+        self._last_health = (step.fallback, step.fallbacks)
+        if step.fallback:
+            self.get_logger().error(
+                f'health monitor: {step.health_reason.name.lower()} at sample '
+                f'{self._last_sequence}; the law is on the last known-good theta '
+                f'{tuple(round(v, 4) for v in step.theta)} (fallback {step.fallbacks})'
+            )
+        else:
+            self.get_logger().info(
+                f'health monitor: estimate healthy again, adaptation re-entered at sample '
+                f'{self._last_sequence}'
+            )
+        self._publish_diagnostics()
+
+    def _publish_diagnostics(self) -> None:
+        step = self._last_step
+        gated = step.gated_samples if step else 0
+        if step is not None and step.fallback:
+            level, message = (
+                DiagnosticStatus.ERROR,
+                (f'fallback: {step.health_reason.name.lower()}; law on the last known-good theta'),
+            )
+        elif self._unlogged_gated or (step is not None and step.gated):
+            level, message = DiagnosticStatus.WARN, 'implausible sensor samples gated'
+        else:
+            level, message = DiagnosticStatus.OK, 'estimator healthy'
+        status = DiagnosticStatus(
+            level=level,
+            name='flutter_str: estimator',
+            hardware_id='flutter',
+            message=message,
+            values=[
+                KeyValue(key='fallback', value=str(bool(step and step.fallback))),
+                KeyValue(key='fallbacks', value=str(step.fallbacks if step else 0)),
+                KeyValue(
+                    key='health_reason',
+                    value=step.health_reason.name.lower() if step else 'none',
+                ),
+                KeyValue(key='gated_samples', value=str(gated)),
+                KeyValue(key='rejected_samples', value=str(self._rejected)),
+                KeyValue(key='sample_index', value=str(self._last_sequence)),
+            ],
         )
+        array = DiagnosticArray(status=[status])
+        array.header.stamp = self.get_clock().now().to_msg()
+        self._diagnostics_pub.publish(array)
 
     def _apply_due_events(self, sequence: int) -> None:
         """Apply a pending mode switch or stores release that is due at this sample."""
@@ -231,9 +376,14 @@ class StrNode(Node):
             self._start_release(sequence)
             self._pending_release = None
 
-    def _set_mode(self, mode: ControllerMode, sequence: int) -> None:
+    def _set_mode(
+        self, mode: ControllerMode, sequence: int, *, sync_parameter: bool = True
+    ) -> None:
         self._str.set_mode(mode)
         self.get_logger().info(f'controller mode -> {mode.name} at sample {sequence}')
+        if sync_parameter:
+            # A switch by service must leave the `mode` parameter telling the truth.
+            self.set_parameters([Parameter('mode', value=mode.name.lower())])
 
     def _start_release(self, sequence: int) -> None:
         self._str.start_stores_release()
