@@ -21,8 +21,7 @@ from rcl_interfaces.srv import SetParameters
 
 from flutter_bringup.scenario import find_scenario, load_scenario
 from flutter_bringup.wiring import GRAPH_READERS, readers_of
-from flutter_msgs.msg import AileronCommand, ModalSensorSample, SupervisorEvent
-from flutter_node_common.graph import MODAL_SENSOR, qos_for
+from flutter_msgs.msg import AileronCommand, SupervisorEvent
 
 if TYPE_CHECKING:
     from pathlib import Path
@@ -240,39 +239,9 @@ def test_bad_parameter_is_rejected_and_node_keeps_running(
     _assert_stable(run, 'after rejected parameters')
 
 
-@pytest.mark.timeout(120)
-def test_nan_sample_never_produces_non_finite_command(
-    ros_domain: int, ros_env: dict, tmp_path: Path
-) -> None:
-    def inject(nodes: dict[str, NodeProcess], node: Node, seen: dict) -> None:
-        publisher = node.create_publisher(
-            ModalSensorSample, MODAL_SENSOR.name, qos_for(MODAL_SENSOR)
-        )
-
-        def worker() -> None:
-            _wait_for_commands(seen, 200)
-            for value in (math.nan, math.inf, -math.inf):
-                publisher.publish(ModalSensorSample(sequence=0, y=value))
-                time.sleep(0.2)
-
-        threading.Thread(target=worker, daemon=True).start()
-
-    run = run_graph(
-        'constant_speed',
-        domain_id=ros_domain,
-        env=ros_env,
-        output_root=tmp_path,
-        on_started=inject,
-        overrides={'duration': 8.0, 'lockstep': False},
-    )
-    assert run.result.ok, run.result.failures
-    commands = run.of('aileron_command')
-    assert commands and all(
-        math.isfinite(c.commanded) and math.isfinite(c.applied) for c in commands
-    )
-    rejected = max(s.rejected_samples for s in run.of('str_state'))
-    assert rejected >= 3, f'the STR reported {rejected} rejected samples'
-    _assert_stable(run, 'after NaN injection')
+# Non-finite and implausible samples: tests/test_str_outliers_dds.py drives the STR with them
+# at the right sequence numbers (the old test here sent sequence 0, which the out-of-order rule
+# dropped whatever the finite check did).
 
 
 @pytest.mark.timeout(120)
