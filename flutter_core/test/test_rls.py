@@ -59,8 +59,6 @@ def test_covariance_symmetric_positive_definite_bounded(
         assert _min_eig(p) > 0.0
         if limit is not None:
             assert np.trace(p) <= bound
-        if beta == 1.0:
-            assert np.trace(p) <= bound  # beta = 1: P never grows
 
 
 @settings(max_examples=40, deadline=None)
@@ -100,6 +98,30 @@ def test_matches_exact_weighted_least_squares() -> None:
     rhs = (xs * w[:, None]).T @ ys + beta**steps * np.linalg.inv(p0) @ th0
     assert rls.theta == pytest.approx(np.linalg.solve(info, rhs), rel=1e-8)
     assert rls.covariance == pytest.approx(np.linalg.inv(info), rel=1e-8)
+
+
+def test_beta_one_is_exact_least_squares_and_p_never_grows() -> None:
+    # beta = 1 (no forgetting): after every datum theta = (P0^-1 + X'X)^-1 (P0^-1 th0 + X'y)
+    # and P = (P0^-1 + X'X)^-1, the batch (Bayesian) least-squares solution; so P never grows,
+    # and an unexcited step (x = 0) leaves P exactly as it was (no beta^-t wind-up).
+    rng = np.random.default_rng(4)
+    n, steps = 4, 80
+    p0 = np.diag([2.0, 0.5, 1.0, 3.0])
+    th0 = np.array([0.1, -0.2, 0.3, 0.0])
+    rls = RecursiveLeastSquares(n, forgetting_factor=1.0, p0=p0, theta0=th0)
+    xs = rng.standard_normal((steps, n))
+    xs[::10] = 0.0  # every tenth regressor unexcited
+    ys = xs @ np.array([1.0, -2.0, 0.5, 0.25]) + 0.1 * rng.standard_normal(steps)
+    info, rhs = np.linalg.inv(p0), np.linalg.inv(p0) @ th0
+    for x, y in zip(xs, ys, strict=True):
+        before = rls.covariance
+        rls.update(x, y)
+        info, rhs = info + np.outer(x, x), rhs + x * y
+        assert rls.theta == pytest.approx(np.linalg.solve(info, rhs), rel=1e-9, abs=1e-12)
+        assert rls.covariance == pytest.approx(np.linalg.inv(info), rel=1e-9, abs=1e-12)
+        assert np.trace(rls.covariance) <= np.trace(before) * (1 + 1e-12)
+        if not x.any():
+            assert np.array_equal(rls.covariance, before)
 
 
 def test_prediction_error_and_trace_limit() -> None:

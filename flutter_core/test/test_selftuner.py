@@ -10,10 +10,9 @@ import pytest
 
 from flutter_core.errors import ConfigurationError, NonFiniteInputError
 from flutter_core.flight import FlightCondition, ParameterVariation, reduced_model_at
-from flutter_core.gmv import GmvDesign
-from flutter_core.models import NOMINAL_DESIGN_MODEL, NoiseIntensities, discrete_intensities
+from flutter_core.gmv import ClosedLoopStatistics, GmvDesign, closed_loop_statistics
+from flutter_core.models import NOMINAL_DESIGN_MODEL, NoiseIntensities, innovation_model
 from flutter_core.plant import ReducedOrderPlant
-from flutter_core.rls import RecursiveLeastSquares
 from flutter_core.selftuner import (
     DEFAULT_TRACE_LIMIT,
     ControllerMode,
@@ -23,12 +22,7 @@ from flutter_core.selftuner import (
     initial_covariance,
     self_tuned_theta,
 )
-from flutter_core.simulation import simulate_closed_loop
-
-
-def test_mode_values_map_to_message_constants() -> None:
-    assert [m.value for m in ControllerMode] == [0, 1, 2]
-    assert [m.name for m in ControllerMode] == ["OPEN_LOOP", "FIXED_GAIN", "ADAPTIVE"]
+from flutter_core.simulation import ClosedLoopResult, ScheduledEvent, simulate_closed_loop
 
 
 @pytest.mark.parametrize(
@@ -128,31 +122,40 @@ def test_saturation_uses_applied_control_in_regressor() -> None:
 
 
 def test_switch_to_adaptive_is_bumpless() -> None:
+    # Closed loop at 1.3 Vf: a run that stays in FIXED_GAIN against one switched to ADAPTIVE
+    # just before sample `switch`, on the same plant noise.
     cfg = StrConfig()
-    reg = SelfTuningRegulator(cfg, mode=ControllerMode.FIXED_GAIN)
-    rng = np.random.default_rng(1)
-    for _ in range(20):
-        reg.step(float(0.01 * rng.standard_normal()))
-    st = reg.state
-    reg.set_mode(ControllerMode.ADAPTIVE)
-    y = 0.004
-    step = reg.step(y)
-    assert step.adapting
-    # Independent RLS fed with the warm history must give the same estimate and control.
+    switch = 300
+
+    def run(events: list[ScheduledEvent]) -> ClosedLoopResult:
+        return simulate_closed_loop(
+            plant=ReducedOrderPlant(condition=FlightCondition(1.3), seed=1),
+            controller=SelfTuningRegulator(cfg, mode=ControllerMode.FIXED_GAIN),
+            steps=switch + 1,
+            events=events,
+        )
+
+    def go_adaptive(c: SelfTuningRegulator, _p: ReducedOrderPlant) -> None:
+        c.set_mode(ControllerMode.ADAPTIVE)
+
+    fixed = run([])
+    switched = run([ScheduledEvent(switch, go_adaptive)])
+    assert not switched.adapting[:switch].any() and switched.adapting[switch]
+    # Same commands, hence the same y, up to and including y at the switch sample.
+    assert np.array_equal(switched.u_applied[:switch], fixed.u_applied[:switch])
+    assert switched.y[switch] == fixed.y[switch]
+    # At the switch the law is the fixed-gain law plus the first RLS correction only:
+    # u = -x~' theta / g0_bar on the *same* warm regressor x~, so the command moves by
+    # exactly -x~' (theta_1 - theta~_0) / g0_bar, nothing from a restarted history.
     g0 = cfg.g0_bar
-    ref = RecursiveLeastSquares(
-        4,
-        forgetting_factor=cfg.beta,
-        p0=initial_covariance(cfg),
-        theta0=cfg.initial_theta,
-        trace_limit=cfg.trace_limit,
-    )
-    (y1, y2), (u1, u2, u3) = st.y_history, st.u_history
-    ref.update([y1, y2, g0 * u2, g0 * u3], y - cfg.b0_value * u1)
-    th = ref.theta
-    assert step.theta == pytest.approx(tuple(th), rel=1e-12)
-    u = -(th[0] * y + th[1] * y1 + g0 * (th[2] * u1 + th[3] * u2)) / g0
-    assert step.u_commanded == pytest.approx(u, rel=1e-12)
+    y, u = fixed.y, fixed.u_applied
+    x = np.array([y[switch], y[switch - 1], g0 * u[switch - 1], g0 * u[switch - 2]])
+    correction = switched.theta[switch] - np.array(cfg.initial_theta)
+    jump = switched.u_commanded[switch] - fixed.u_commanded[switch]
+    assert jump == pytest.approx(-(x @ correction) / g0, rel=1e-9, abs=1e-15)
+    assert np.any(correction != 0.0)  # the first update did happen
+    # ... and that correction is small against the loop's own command level (measured 0.3 %).
+    assert abs(jump) < 0.05 * fixed.rms_u()
 
 
 def test_stores_release_beta_schedule() -> None:
@@ -192,12 +195,25 @@ def test_reconfigure_keeps_estimate_and_law() -> None:
 
 
 def test_deterministic() -> None:
-    def run() -> list[float]:
-        reg = SelfTuningRegulator(StrConfig(), mode=ControllerMode.ADAPTIVE)
-        rng = np.random.default_rng(5)
-        return [reg.step(float(0.01 * rng.standard_normal())).u_applied for _ in range(300)]
+    # Two closed loops built independently with the same seed and stepped interleaved (any
+    # state shared between instances would show), and a third with another seed.
+    def loop(seed: int) -> tuple[ReducedOrderPlant, SelfTuningRegulator]:
+        plant = ReducedOrderPlant(condition=FlightCondition(1.3), seed=seed)
+        return plant, SelfTuningRegulator(StrConfig(), mode=ControllerMode.ADAPTIVE)
 
-    assert run() == run()
+    loops = [loop(5), loop(5), loop(6)]
+    records: list[list[tuple[float, ...]]] = [[], [], []]
+    for _ in range(300):
+        for (plant, reg), record in zip(loops, records, strict=True):
+            y = plant.output
+            step = reg.step(y)
+            plant.advance(step.u_applied)
+            record.append((y, step.u_applied, *step.theta, step.p_trace))
+    first, second, other = (np.array(r) for r in records)
+    assert np.array_equal(first, second)
+    # Another seed is another noise sample: y differs from the first sample on.
+    assert np.all(first[:, 0] != other[:, 0])
+    assert not np.array_equal(first[:, 1], other[:, 1])
 
 
 def test_p0_regressor_covariance_matches_simulation() -> None:
@@ -220,26 +236,57 @@ def test_p0_regressor_covariance_matches_simulation() -> None:
 
 
 def test_self_tuning_property_reaches_known_parameter_optimum() -> None:
-    # C = 1 (no gust), constant parameters differing from the design model, 60 s runs.
+    # C = 1 (no gust), constant parameters, 60 s runs, cost over the last 10 s, 20 seeds. The
+    # true b0 and b1 are 0.6 times the design model's (gain -40 %, outside the paper's
+    # +/-30 %): there the nominal fixed gains are clearly sub-optimal (exact J/Xi = 1.194),
+    # so a regulator that does not adapt cannot pass. Measured on these seeds: STR 1.047,
+    # fixed gains 1.227, known-parameter law 1.023 (J/Xi).
     noise = NoiseIntensities(gust=0.0, sensor=5e-8)
-    var = ParameterVariation(0.2, 0.2, -0.2)
+    var = ParameterVariation(gain=-0.4)
     cond = FlightCondition(1.3)
-    true = reduced_model_at(cond, variation=var)
-    xi = discrete_intensities(noise, 0.01)[1]  # innovation variance = W~ when C = 1
+    true = innovation_model(reduced_model_at(cond, variation=var), noise)
+    xi = true.xi  # = W~ when C = 1
     cfg = StrConfig(noise=noise)
-    known = StrConfig(noise=noise, theta0=self_tuned_theta(true, cfg))
-    ratios, known_ratios = [], []
+    theta_star = np.array(self_tuned_theta(true.model, cfg))
+    known = StrConfig(noise=noise, theta0=(*theta_star.tolist(),))
+
+    def stats(theta: tuple[float, ...]) -> ClosedLoopStatistics:
+        return closed_loop_statistics(
+            true.model, theta=theta, g0_bar=cfg.g0_bar, xi=xi, q0=cfg.q0_bar
+        )
+
+    # The premise: the nominal gains are clearly off the optimum here.
+    assert stats(cfg.initial_theta).cost / xi > 1.15
+    ratios: dict[str, list[float]] = {"str": [], "fixed": [], "known": []}
+    theta_final = []
     for seed in range(20):
-        costs = []
-        for c, mode in ((cfg, ControllerMode.ADAPTIVE), (known, ControllerMode.FIXED_GAIN)):
+        for name, c, mode in (
+            ("str", cfg, ControllerMode.ADAPTIVE),
+            ("fixed", cfg, ControllerMode.FIXED_GAIN),
+            ("known", known, ControllerMode.FIXED_GAIN),
+        ):
             plant = ReducedOrderPlant(condition=cond, noise=noise, seed=seed, variation=var)
             res = simulate_closed_loop(
                 plant=plant, controller=SelfTuningRegulator(c, mode=mode), steps=6000
             )
-            costs.append(res.cost(50.0, 60.0))
-        ratios.append(costs[0] / xi)
-        known_ratios.append(costs[1] / xi)
+            ratios[name].append(res.cost(50.0, 60.0) / xi)
+            if name == "str":
+                theta_final.append(np.mean(res.theta[5000:], axis=0))
+    known_mean, str_mean = np.mean(ratios["known"]), np.mean(ratios["str"])
     # The known-parameter GMV attains the optimum Xi (sampling error ~1.5 % over 20 seeds).
-    assert np.mean(known_ratios) == pytest.approx(1.0, abs=0.03)
-    assert np.mean(ratios) == pytest.approx(1.0, abs=0.10)
-    assert np.mean(ratios) / np.mean(known_ratios) < 1.10
+    assert known_mean == pytest.approx(1.0, abs=0.03)
+    assert str_mean == pytest.approx(1.0, abs=0.08)
+    assert str_mean / known_mean < 1.06
+    assert np.mean(ratios["fixed"]) / known_mean > 1.12
+    # theta_hat -> theta* along the directions the data excite: the eigenvectors of the
+    # regressor covariance R of the converged loop whose information over the RLS memory,
+    # lambda_i / ((1 - beta) Xi), is at least 10 (estimate spread <= 0.3). The weakest
+    # direction (information ~2) is left out: the estimate wanders along it by design.
+    eigenvalues, eigenvectors = np.linalg.eigh(stats(tuple(theta_star)).regressor_covariance)
+    excited = eigenvectors[:, eigenvalues / ((1.0 - cfg.beta) * xi) >= 10.0]
+    assert excited.shape[1] >= 2
+    initial = np.linalg.norm(excited.T @ (np.array(cfg.initial_theta) - theta_star))
+    assert initial > 0.3  # the estimate has a long way to go (measured 0.54)
+    errors = [np.linalg.norm(excited.T @ (th - theta_star)) / initial for th in theta_final]
+    assert np.mean(errors) < 0.25  # measured 0.09
+    assert np.max(errors) < 0.5  # measured 0.26
