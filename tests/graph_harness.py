@@ -26,6 +26,7 @@ from flutter_msgs.msg import (
     FlightCondition,
     ModalSensorSample,
     PlantStatus,
+    StoresReleaseEvent,
     StrState,
     SupervisorEvent,
 )
@@ -34,6 +35,7 @@ from flutter_node_common.graph import (
     FLIGHT_CONDITION,
     MODAL_SENSOR,
     PLANT_STATUS,
+    STORES_RELEASE,
     STR_STATE,
     SUPERVISOR_EVENTS,
     qos_for,
@@ -54,6 +56,7 @@ _WATCHED = (
     (STR_STATE, StrState),
     (FLIGHT_CONDITION, FlightCondition),
     (PLANT_STATUS, PlantStatus),
+    (STORES_RELEASE, StoresReleaseEvent),
     (SUPERVISOR_EVENTS, SupervisorEvent),
 )
 

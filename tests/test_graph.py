@@ -5,7 +5,6 @@ Each test runs in its own ROS domain, limited to localhost (fixtures in conftest
 
 from __future__ import annotations
 
-import itertools
 import math
 import os
 import signal
@@ -21,7 +20,8 @@ from rcl_interfaces.srv import SetParameters
 
 from flutter_bringup.scenario import find_scenario, load_scenario
 from flutter_bringup.wiring import GRAPH_READERS, readers_of
-from flutter_msgs.msg import AileronCommand, ModalSensorSample, SupervisorEvent
+from flutter_core.selftuner import StrConfig
+from flutter_msgs.msg import AileronCommand, ModalSensorSample, StoresReleaseEvent, SupervisorEvent
 from flutter_node_common.graph import MODAL_SENSOR, qos_for
 
 if TYPE_CHECKING:
@@ -110,32 +110,42 @@ def test_paper_case_open_loop_diverges_and_controllers_hold(
 def test_stores_release_starts_beta_schedule(
     ros_domain: int, ros_env: dict, tmp_path: Path
 ) -> None:
+    duration, release_time = 15.0, 10.0  # the scenario releases at t = 10 s
     run = run_graph(
         'stores_release',
         domain_id=ros_domain,
         env=ros_env,
         output_root=tmp_path,
-        overrides={'duration': 15.0},
+        overrides={'duration': duration},
     )
     assert run.result.ok, run.result.failures
-    states = sorted(run.of('str_state'), key=lambda s: s.sample_index)
-    released = [s for s in states if s.samples_since_release >= 0]
-    assert released, 'the STR never started the beta schedule'
-    first = released[0]
-    assert abs(first.sample_index * DT - 10.0) < 0.1, first.sample_index
-    nominal = states[0].beta
-    assert first.beta < 0.9 * nominal, f'beta {first.beta} did not drop from {nominal}'
-    betas = [s.beta for s in released]
-    assert all(b2 >= b1 - 1e-12 for b1, b2 in itertools.pairwise(betas)), (
-        'beta must recover monotonically'
-    )
-    assert math.isclose(betas[-1], nominal, rel_tol=1e-3)
-    events = [
+    # The effective sample is the one the supervisor's event names (sent ahead of it).
+    (release,) = run.of('stores_release')
+    effective = release.sample_index
+    assert release.source == StoresReleaseEvent.SOURCE_SCHEDULE
+    assert effective == round(release_time / DT)
+    (event,) = (
         e for e in run.of('supervisor_events') if e.action == SupervisorEvent.ACTION_STORES_RELEASE
-    ]
-    assert len(events) == 1
-    conditions = run.of('flight_condition')
-    assert any(c.stores == 1 for c in conditions), 'the plant never reported release'
+    )
+    assert event.sample_index < effective, 'the event was not sent ahead of its sample'
+    # Lockstep: every sample has a state, and the schedule starts exactly at that sample.
+    states = sorted(run.of('str_state'), key=lambda s: s.sample_index)
+    assert [s.sample_index for s in states] == list(range(round(duration / DT) + 1))
+    nominal, beta_min = StrConfig().beta, StrConfig().release_beta_min  # the node's defaults
+    for s in states:
+        if s.sample_index < effective:
+            assert (s.samples_since_release, s.beta) == (-1, nominal), s
+        else:
+            p = s.sample_index - effective
+            assert s.samples_since_release == p, s
+            # beta_p = 1 - 1/(p+1), floored at release_beta_min, back to nominal.
+            expected = min(nominal, max(beta_min, 1.0 - 1.0 / (p + 1)))
+            assert s.beta == pytest.approx(expected, rel=1e-12), s
+    # The plant's coefficients change at the same sample.
+    conditions = sorted(run.of('flight_condition'), key=lambda c: c.sample_index)
+    first_released = next(c.sample_index for c in conditions if c.stores == 1)
+    assert first_released == effective
+    assert all(c.stores == 0 for c in conditions if c.sample_index < effective)
 
 
 @pytest.mark.timeout(120)

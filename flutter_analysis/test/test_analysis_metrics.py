@@ -4,14 +4,27 @@ from __future__ import annotations
 
 import json
 import math
+from typing import TYPE_CHECKING
 
 import numpy as np
 import pytest
 
 from flutter_analysis.bagdata import load_run
 from flutter_analysis.metrics import _moving_rms, compute_metrics, known_parameter_optimum
+from flutter_analysis.synth import simulate, write_run
 from flutter_core.flight import FlightCondition, StoresConfiguration, reduced_model_at
-from flutter_core.models import DEFAULT_NOISE, discrete_intensities, spectral_factor
+from flutter_core.models import (
+    DEFAULT_NOISE,
+    discrete_intensities,
+    innovation_model,
+    spectral_factor,
+)
+from flutter_core.selftuner import ControllerMode
+
+if TYPE_CHECKING:
+    from pathlib import Path
+
+    from rosbags.typesys.store import Typestore
 
 
 def _rms(x: np.ndarray) -> float:
@@ -49,8 +62,35 @@ def test_optimum_is_the_innovation_variance(adaptive_run) -> None:
         v, w = discrete_intensities(DEFAULT_NOISE, 0.01)
         xi = spectral_factor((0.0, model.b0, model.b1), v, w).xi
         assert phase.optimal_cost == pytest.approx(xi, rel=1e-6)
-        # The converged STR is near the optimum (statistical: 11 s of data, loose bounds).
-        assert 0.8 < phase.cost_ratio < 1.3
+
+
+def test_cost_ratio_tells_the_str_from_mismatched_fixed_gains(
+    store: Typestore, tmp_path: Path
+) -> None:
+    """At 0.8 Vf the nominal fixed gains are far off the optimum and the STR is not.
+
+    (At the 1.3 Vf design point of ``adaptive_run`` the fixed gains are themselves optimal,
+    so a cost ratio near 1 there would not show that the STR adapts.) Fixed gain for 10 s,
+    then adaptive for 20 s. Exact stationary J/Xi of the fixed gains at 0.8 Vf: 1.46; over
+    10 seeds the fixed-gain phase measured 1.24-1.69 and the adaptive phase 0.99-1.09 (this
+    seed: 1.49 and 1.04).
+    """
+    sim = simulate(
+        steps=3000,
+        speed_ratio=0.8,
+        seed=7,
+        initial_mode=ControllerMode.FIXED_GAIN,
+        switch_at=1000,
+    )
+    m = compute_metrics(load_run(write_run(tmp_path / 'off_design', sim, store=store)))
+    fixed, adaptive = m.phases
+    assert (fixed.mode, adaptive.mode) == ('fixed gain', 'adaptive')
+    assert (fixed.stop_sample, adaptive.stop_sample) == (1000, 3000)
+    # J* is Xi of the true plant at 0.8 Vf, not of the design model.
+    xi = innovation_model(reduced_model_at(FlightCondition(0.8)), DEFAULT_NOISE).xi
+    assert fixed.optimal_cost == adaptive.optimal_cost == pytest.approx(xi, rel=1e-6)
+    assert fixed.cost_ratio > 1.2
+    assert adaptive.cost_ratio < 1.12
 
 
 def test_optimum_uses_the_strs_weighting() -> None:
