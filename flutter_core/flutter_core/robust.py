@@ -29,7 +29,7 @@ threshold. Here that matters more than in a plain filter: the regressor is a del
 measurement, so an outlier ``y_t`` returns in the next two regressors with a leverage
 ``x' P x`` hundreds of times the usual, and a weighted update with a large leverage moves the
 estimate by a full projection whatever its weight. An error beyond ``reject_k`` scales
-(default 20: healthy adaptation, stores release included, stayed below 11, see
+(default 20: healthy adaptation, stores release included, reached 10.3, see
 ``docs/str-safety.md``) therefore keeps its sample out of the estimator entirely: from this
 update and the next two.
 """

@@ -79,16 +79,16 @@ class HealthLimits:
     theta_limit : float
         Largest plausible ``|theta_i|`` [-]. The design ``theta~_0`` is about
         ``[1.97, -1.03, -0.50, 0]``; healthy adaptation on the paper's three cases with
-        +/-30 % variation and on the full-order configurations reached 4.8 (measured, see
+        +/-30 % variation reached 6.2 (``python -m flutter_core.safety_study``,
         ``docs/str-safety.md``).
     error_limit : float
         Largest plausible a-priori prediction error ``|e|`` [g]; rms e is about 0.0024 g and
-        healthy runs reached 0.026 g.
+        healthy runs reached 0.018 g (0.026 g on the full-order plant).
     pole_limit : float
         Largest plausible implied closed-loop pole radius [-]. Not 1: away from its fixed
         point the estimate wanders along the poorly excited directions of closed-loop data,
-        and healthy runs that stayed stable implied radii up to 2.5 (p99.9 1.46); an estimate
-        wrecked by an outlier implies radii of 1e4 and more.
+        and healthy runs that stayed stable implied radii up to 3.3 (1.3 on the full-order
+        plant); an estimate wrecked by an outlier implies radii of 1e4 and more.
     good_dwell : int
         Healthy steps that confirm a snapshot of ``theta`` as known-good.
     recovery_samples : int

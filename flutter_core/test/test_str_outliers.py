@@ -61,13 +61,13 @@ def _run(config: StrConfig, spike: float | None, seed: int = 3) -> dict[str, obj
     }
 
 
-@pytest.mark.parametrize("spike", [1e30, 1e6, 10.0, 1.0])
+@pytest.mark.parametrize("spike", [math.nan, math.inf, -math.inf, 1e30, 1e6, 10.0, 1.0])
 def test_a_spike_costs_little_with_the_safeguards(spike: float) -> None:
     clean = _run(StrConfig(), None)
     hit = _run(StrConfig(), spike)
     assert hit["peak_y"] < 0.5
     assert hit["cost"] <= clean["cost"] + COST_BOUND
-    # 1e30 and 1e6 leave the range, 10 g moves too fast; 1 g passes the gate.
+    # NaN/inf are not finite, 1e30 and 1e6 leave the range, 10 g moves too fast; 1 g passes.
     assert hit["gated"] == (0 if spike == 1.0 else 1)
 
 
