@@ -19,6 +19,7 @@ from rclpy.executors import (
 from rclpy.experimental import EventsExecutor
 from rclpy.signals import SignalHandlerOptions
 
+from flutter_node_common.exit_timer import GilFreeExitTimer
 from flutter_node_common.scheduling import REALTIME_PRIORITY_ENV, apply_realtime_priority
 
 if TYPE_CHECKING:
@@ -173,12 +174,18 @@ def tear_down(node: Node | None, executor: Executor | None, exit_code: int) -> N
     rclpy 7.1.6 can hang destroying a node after its EventsExecutor stopped (seen in about
     1 of 40 shutdowns, in the executor's ``wake()`` that each destroyed entity calls). The
     node is therefore detached from the executor first, so that nothing wakes it. Should the
-    tear-down hang anyway, the process ends with ``exit_code`` after ``TEARDOWN_TIMEOUT_S``;
-    a hang that holds the GIL also stops that timer, and faulthandler's own thread then ends
-    the process 2 s later with exit code 1 and every thread's stack in the log.
+    tear-down hang anyway, the process ends with ``exit_code`` after ``TEARDOWN_TIMEOUT_S``.
+    A hang in ``destroy_when_not_in_use`` holds the GIL (seen in CI) and stops that timer:
+    faulthandler's own thread then logs every thread's stack, and a GIL-free POSIX timer
+    (:mod:`flutter_node_common.exit_timer`) ends the process with ``exit_code`` 1 s later.
     """
     watchdog = _exit_if_stuck(exit_code, TEARDOWN_TIMEOUT_S)
-    faulthandler.dump_traceback_later(TEARDOWN_TIMEOUT_S + 2.0, exit=True)
+    sys.stdout.flush()
+    sys.stderr.flush()
+    # A hang that holds the GIL stops the watchdog; faulthandler's C thread still prints the
+    # stacks, and the GIL-free timer then ends the process with the node's own exit code.
+    last_resort = GilFreeExitTimer(exit_code, TEARDOWN_TIMEOUT_S + 2.0)
+    faulthandler.dump_traceback_later(TEARDOWN_TIMEOUT_S + 1.0, exit=not last_resort.armed)
     try:
         if node is not None and executor is not None:
             node.executor = None  # removes it from the executor, whose wake() can hang
@@ -189,4 +196,5 @@ def tear_down(node: Node | None, executor: Executor | None, exit_code: int) -> N
     finally:
         rclpy.try_shutdown()
         watchdog.cancel()
+        last_resort.cancel()
         faulthandler.cancel_dump_traceback_later()
