@@ -12,8 +12,9 @@ Section III (eqs. 3.1-3.3), built on the textbook typical section instead of the
 * :func:`augmented_plant` -- Section III augmentation: first-order 100 rad/s actuator,
   second-order 200 rad/s (zeta = 0.7) sensor roll-off, a least-squares "synthetic
   flutter-mode sensor" blend (:func:`fit_sensor_blend`) and a washout.
-* :func:`build_full_order_model` -- ZOH models at ``V/Vf = 0.9 ... 1.3`` with linear
-  interpolation between them (paper eqs. 3.2-3.3), :meth:`FullOrderModel.at`.
+* :func:`build_full_order_model` -- ZOH models (:func:`discretise`, at any sample interval)
+  at ``V/Vf = 0.9 ... 1.3`` with linear interpolation between them (paper eqs. 3.2-3.3),
+  :meth:`FullOrderModel.at`.
 
 Equations and the source of every number: ``docs/full-order-model.md``.
 
@@ -56,6 +57,7 @@ __all__ = [
     "TypicalSection",
     "augmented_plant",
     "build_full_order_model",
+    "discretise",
     "fit_sensor_blend",
     "flutter_point",
     "section_matrices",
@@ -733,7 +735,27 @@ class DiscretePlant:
         return bool(np.all(np.abs(self.poles) < 1.0))
 
 
-def _discretise(plant: AugmentedPlant, speed_ratio: float, dt: float) -> DiscretePlant:
+def discretise(plant: AugmentedPlant, speed_ratio: float, dt: float) -> DiscretePlant:
+    """Zero-order-hold sampling of the augmented plant (:func:`scipy.signal.cont2discrete`).
+
+    The control ``u`` and the gust velocity are both held over the sample, so they are
+    discretised together as the two input columns ``[B, G]``.
+
+    Parameters
+    ----------
+    plant : AugmentedPlant
+        Continuous plant at one speed.
+    speed_ratio : float
+        ``V / Vf`` it was built at (the label of the result).
+    dt : float
+        Sampling interval in seconds, finite and > 0.
+
+    Returns
+    -------
+    DiscretePlant
+    """
+    if not math.isfinite(dt) or dt <= 0.0:
+        raise ConfigurationError(f"dt must be finite and > 0, got {dt!r}")
     bg = np.hstack([plant.b, plant.g])
     dh = np.hstack([plant.d, plant.h])
     ad, bd, cd, dd, _ = signal.cont2discrete((plant.a, bg, plant.c, dh), dt, method="zoh")
@@ -854,7 +876,7 @@ def build_full_order_model(
     flutter = flutter_point(sec)
     blend = fit_sensor_blend(sec, flutter, augmentation=aug)
     grid = tuple(
-        _discretise(augmented_plant(sec, r * flutter.speed, blend, augmentation=aug), r, dt)
+        discretise(augmented_plant(sec, r * flutter.speed, blend, augmentation=aug), r, dt)
         for r in speed_ratios
     )
     return FullOrderModel(section=sec, augmentation=aug, flutter=flutter, blend=blend, grid=grid)

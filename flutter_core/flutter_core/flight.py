@@ -18,8 +18,12 @@ project, built so that
   frequency x1.15 and control effectiveness x1.2, so at the same ``V`` the mode is abruptly
   more unstable and faster.
 
-The ARMAX coefficients are the exact ZOH images of the continuous pole pair:
-``a1 = -2 exp(sigma dt) cos(omega_d dt)``, ``a2 = exp(2 sigma dt)``.
+The ARMAX coefficients are the exact ZOH images of the continuous model
+``n s / (s^2 + 2 zeta omega_n s + omega_n^2)``:
+``a1 = -2 exp(sigma dt) cos(omega_d dt)``, ``a2 = exp(2 sigma dt)``,
+``b0 = -b1 = n exp(sigma dt) sin(omega_d dt) / omega_d``. The map fixes ``b0`` at the paper's
+``dt = 0.01`` s (:data:`MAP_DT`); at another ``dt`` the same continuous gain ``n`` is sampled,
+so a plant run at 1 kHz has the physics of the one run at 100 Hz.
 """
 
 from __future__ import annotations
@@ -33,6 +37,7 @@ from .errors import ConfigurationError
 from .models import NOMINAL_DESIGN_MODEL, ArmaxModel
 
 __all__ = [
+    "MAP_DT",
     "REFERENCE_SPEED_RATIO",
     "RELEASED_FLUTTER_SPEED_RATIO",
     "RELEASED_FREQUENCY_RATIO",
@@ -56,6 +61,8 @@ RELEASED_FREQUENCY_RATIO = 1.15
 RELEASED_GAIN_RATIO = 1.2
 #: Natural frequency at the flutter speed, rad/s: ``sqrt(686.44)`` of (2.1).
 FLUTTER_FREQUENCY = math.sqrt(686.44)
+#: Sample interval [s] at which the map's ``b0`` is given (the paper's).
+MAP_DT = 0.01
 
 _REF_S = complex(NOMINAL_DESIGN_MODEL.continuous_poles[0])
 _REF_OMEGA = abs(_REF_S)
@@ -131,7 +138,8 @@ def modal_parameters_at(
 
     ``zeta(r) = zeta_ref (r_e - 1)/(r_ref - 1)`` and
     ``omega_n(r) = 26.2 + (omega_ref - 26.2)(r_e - 1)/(r_ref - 1)``, with
-    ``r_e = r`` (stores carried) or ``r / 0.8`` (released); ``b0 = 0.271 (r / 1.3)^2``.
+    ``r_e = r`` (stores carried) or ``r / 0.8`` (released); ``b0 = 0.271 (r / 1.3)^2``, the
+    sampled gain at :data:`MAP_DT`.
     """
     v = _as_variation(variation)
     r = condition.speed_ratio
@@ -167,11 +175,18 @@ def reduced_model_at(
         ``omega_n``, ``zeta`` and ``b0`` by ``(1 + v)``; a :class:`ParameterVariation` scales
         them separately. The "+/-30 %" of the paper is ``|v| <= 0.3`` per parameter.
     dt : float
-        Sampling interval in seconds.
+        Sampling interval in seconds; ``b0`` scales with it as the ZOH image of one
+        continuous model (module docstring). Meaningful while ``omega_d dt < pi``.
     """
     omega, zeta, b0 = modal_parameters_at(condition, variation=variation)
     sigma = -zeta * omega
     omega_d = omega * math.sqrt(1.0 - zeta**2)
+    if dt != MAP_DT:  # at MAP_DT exactly the map's b0, bit for bit
+
+        def zoh_gain(h: float) -> float:
+            return math.exp(sigma * h) * math.sin(omega_d * h)
+
+        b0 *= zoh_gain(dt) / zoh_gain(MAP_DT)
     return ArmaxModel(
         a1=-2.0 * math.exp(sigma * dt) * math.cos(omega_d * dt),
         a2=math.exp(2.0 * sigma * dt),

@@ -11,8 +11,9 @@ second by removing the tip store, has a lower flutter velocity than the second c
   data; the rationale of every parameter is in :class:`StoresConfigurationModel` and
   ``docs/full-order-model.md``, section 7).
 * :func:`full_order_model` -- the cached :class:`~flutter_core.aeroelastic.FullOrderModel` of a
-  configuration; :func:`design_model` -- its second-order design model identified at
-  ``V = Vf`` (:func:`~flutter_core.identification.identify_design_model`).
+  configuration at a sample interval (default the paper's 0.01 s); :func:`design_model` -- its
+  second-order design model identified at ``V = Vf``
+  (:func:`~flutter_core.identification.identify_design_model`) at that interval.
 * :class:`FullOrderPlant` -- the interpolated ZOH model (paper eqs. 3.2-3.3) stepped at the
   current ``V/Vf``, with a first-order gust filter and sensor noise; same interface as
   :class:`~flutter_core.plant.ReducedOrderPlant`.
@@ -28,15 +29,14 @@ from types import MappingProxyType
 
 import numpy as np
 from numpy.random import PCG64, Generator
-from scipy import signal
 
 from .aeroelastic import (
-    AugmentedPlant,
     DiscretePlant,
     FlutterPoint,
     FullOrderModel,
     TypicalSection,
     augmented_plant,
+    discretise,
     section_matrices,
 )
 from .aeroelastic import build_full_order_model as _build
@@ -44,7 +44,7 @@ from .errors import ConfigurationError, NonFiniteInputError
 from .flight import FlightCondition, ParameterVariation, StoresConfiguration
 from .identification import IdentifiedModel, identify_design_model
 from .models import DEFAULT_NOISE, ArmaxModel, NoiseIntensities, discrete_intensities
-from .sampled_plant import SampledPlant
+from .sampled_plant import SampledPlant, check_sample_interval
 
 __all__ = [
     "FULL_ORDER_CONFIGURATIONS",
@@ -170,37 +170,33 @@ def _configuration(configuration: int | StoresConfigurationModel) -> StoresConfi
         ) from exc
 
 
-@functools.cache
-def _model_for(section: TypicalSection) -> FullOrderModel:
-    return _build(section)
-
-
-def full_order_model(configuration: int | StoresConfigurationModel) -> FullOrderModel:
-    """The (cached) :class:`FullOrderModel` of a configuration (``dt = 0.01`` s)."""
-    return _model_for(_configuration(configuration).section)
-
-
-def _zoh(plant: AugmentedPlant, speed_ratio: float, dt: float) -> DiscretePlant:
-    bg = np.hstack([plant.b, plant.g])
-    dh = np.hstack([plant.d, plant.h])
-    ad, bd, cd, dd, _ = signal.cont2discrete((plant.a, bg, plant.c, dh), dt, method="zoh")
-    return DiscretePlant(
-        speed_ratio=float(speed_ratio),
-        a=ad,
-        b1=bd[:, 0:1],
-        d1=bd[:, 1:2],
-        c=cd,
-        b2=dd[:, 0:1],
-        d2=dd[:, 1:2],
-        dt=float(dt),
-    )
+#: The paper's sample interval [s] and the default of every model here.
+PAPER_DT = 0.01
 
 
 @functools.cache
-def _released_for(carried: TypicalSection, released: TypicalSection) -> FullOrderModel:
-    base = _model_for(carried)
+def _model_for(section: TypicalSection, dt: float = PAPER_DT) -> FullOrderModel:
+    return _build(section, dt=dt)
+
+
+def full_order_model(
+    configuration: int | StoresConfigurationModel, dt: float = PAPER_DT
+) -> FullOrderModel:
+    """The (cached) :class:`FullOrderModel` of a configuration, ZOH-sampled at ``dt`` [s].
+
+    The continuous model, its flutter point and its sensor blend do not depend on ``dt``;
+    only the sampling of the grid does.
+    """
+    return _model_for(_configuration(configuration).section, float(dt))
+
+
+@functools.cache
+def _released_for(
+    carried: TypicalSection, released: TypicalSection, dt: float = PAPER_DT
+) -> FullOrderModel:
+    base = _model_for(carried, dt)
     grid = tuple(
-        _zoh(
+        discretise(
             augmented_plant(
                 released, r * base.flutter.speed, base.blend, augmentation=base.augmentation
             ),
@@ -219,14 +215,17 @@ def _released_for(carried: TypicalSection, released: TypicalSection) -> FullOrde
     )
 
 
-def released_model(configuration: int | StoresConfigurationModel) -> FullOrderModel:
+def released_model(
+    configuration: int | StoresConfigurationModel, dt: float = PAPER_DT
+) -> FullOrderModel:
     """Full-order model of the wing after store release, in the carried wing's terms.
 
     The released configuration's section (configuration 2 -> 3) with the *carried*
     configuration's sensor blend (the blend is part of the flight-control computer and does
     not change when the stores leave), sampled at the same airspeeds: the grid labels and
     ``flutter`` are those of the carried configuration, so ``at(r)`` takes
-    ``r = V / Vf(carried)``, the speed ratio of :class:`FlightCondition`.
+    ``r = V / Vf(carried)``, the speed ratio of :class:`FlightCondition`. Sampled at ``dt``
+    [s], as :func:`full_order_model`.
 
     Raises
     ------
@@ -236,24 +235,29 @@ def released_model(configuration: int | StoresConfigurationModel) -> FullOrderMo
     cfg = _configuration(configuration)
     if cfg.released is None:
         raise ConfigurationError(f"configuration {cfg.number} has no stores-release model")
-    return _released_for(cfg.section, _configuration(cfg.released).section)
+    return _released_for(cfg.section, _configuration(cfg.released).section, float(dt))
 
 
 @functools.cache
-def _identified(section: TypicalSection, speed_ratio: float) -> IdentifiedModel:
-    return identify_design_model(_model_for(section), speed_ratio)
+def _identified(section: TypicalSection, speed_ratio: float, dt: float) -> IdentifiedModel:
+    return identify_design_model(_model_for(section, dt), speed_ratio)
 
 
 def identified_design(
-    configuration: int | StoresConfigurationModel, speed_ratio: float = 1.0
+    configuration: int | StoresConfigurationModel,
+    speed_ratio: float = 1.0,
+    dt: float = PAPER_DT,
 ) -> IdentifiedModel:
-    """Cached :func:`~flutter_core.identification.identify_design_model` result."""
-    return _identified(_configuration(configuration).section, float(speed_ratio))
+    """Cached :func:`~flutter_core.identification.identify_design_model` result at ``dt`` [s]."""
+    return _identified(_configuration(configuration).section, float(speed_ratio), float(dt))
 
 
-def design_model(configuration: int | StoresConfigurationModel) -> ArmaxModel:
-    """The second-order ARMAX design model identified at ``V = Vf`` (``StrConfig.design_model``)."""
-    return identified_design(configuration, 1.0).model
+def design_model(configuration: int | StoresConfigurationModel, dt: float = PAPER_DT) -> ArmaxModel:
+    """The second-order ARMAX design model identified at ``V = Vf`` (``StrConfig.design_model``).
+
+    Identified on the full-order model sampled at ``dt`` [s]; its ``dt`` is that interval.
+    """
+    return identified_design(configuration, 1.0, dt).model
 
 
 def configuration_flutter_points() -> dict[int, FlutterPoint]:
@@ -314,7 +318,10 @@ class FullOrderPlant(SampledPlant):
         ``r (1 + variation)`` (a :class:`ParameterVariation` is not meaningful here and is
         rejected unless it is all zero).
     dt : float
-        Sampling interval; must equal the model's 0.01 s.
+        Sampling interval [s]. The models are ZOH-sampled at it (:func:`full_order_model`) and
+        the gust filter and sensor noise follow it; it must give at least
+        :data:`~flutter_core.sampled_plant.MIN_SAMPLES_PER_FLUTTER_PERIOD` samples per
+        period of the flutter mode (carried or released).
 
     Stores release: with ``condition.stores`` :attr:`StoresConfiguration.RELEASED` the plant
     steps :func:`released_model` (configuration 2 -> configuration 3, "obtained from the
@@ -326,7 +333,7 @@ class FullOrderPlant(SampledPlant):
     ------
     ConfigurationError
         On invalid arguments, on ``RELEASED`` for a configuration without a release model
-        (1 and 3), or ``B2 != 0``.
+        (1 and 3), ``B2 != 0``, or a ``dt`` too long for the flutter mode.
     """
 
     def __init__(
@@ -337,16 +344,21 @@ class FullOrderPlant(SampledPlant):
         noise: NoiseIntensities = DEFAULT_NOISE,
         seed: int = 0,
         variation: float | ParameterVariation = 0.0,
-        dt: float = 0.01,
+        dt: float = PAPER_DT,
     ) -> None:
         if not isinstance(noise, NoiseIntensities):
             raise ConfigurationError("noise must be NoiseIntensities")
         self._config = _configuration(configuration)
-        self._carried = full_order_model(self._config)
-        self._released = None if self._config.released is None else released_model(self._config)
+        dt = float(dt)
+        # Before a model is sampled at dt: the fastest flutter mode it can step.
+        configs = [self._config]
+        if self._config.released is not None:
+            configs.append(_configuration(self._config.released))
+        fastest = max(c.flutter.frequency for c in configs)
+        check_sample_interval(dt, fastest, f"full-order configuration {self._config.number}")
+        self._carried = full_order_model(self._config, dt)
+        self._released = None if self._config.released is None else released_model(self._config, dt)
         self._full = self._carried
-        if abs(float(dt) - self._full.dt) > 1e-12:
-            raise ConfigurationError(f"dt must equal the model's {self._full.dt} s, got {dt}")
         for m in (self._carried, self._released):
             if m is not None and any(np.any(p.b2 != 0.0) for p in m.grid):
                 raise ConfigurationError("FullOrderPlant needs B2 = 0 (no feedthrough of u)")

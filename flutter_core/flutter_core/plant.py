@@ -19,9 +19,15 @@ import numpy as np
 from numpy.random import PCG64, Generator
 
 from .errors import ConfigurationError, NonFiniteInputError
-from .flight import FlightCondition, ParameterVariation, reduced_model_at
+from .flight import (
+    FlightCondition,
+    ParameterVariation,
+    StoresConfiguration,
+    modal_parameters_at,
+    reduced_model_at,
+)
 from .models import DEFAULT_NOISE, ArmaxModel, NoiseIntensities, discrete_intensities
-from .sampled_plant import SampledPlant
+from .sampled_plant import SampledPlant, check_sample_interval
 
 __all__ = ["ReducedOrderPlant"]
 
@@ -43,7 +49,16 @@ class ReducedOrderPlant(SampledPlant):
         Fractional modal-parameter variation passed to
         :func:`~flutter_core.flight.reduced_model_at`.
     dt : float
-        Sampling interval in seconds.
+        Sampling interval in seconds. The model (:func:`~flutter_core.flight.reduced_model_at`)
+        and the noise variances ``V / dt``, ``W / dt`` follow it, so the continuous physics
+        is the same at every ``dt``; it must give at least
+        :data:`~flutter_core.sampled_plant.MIN_SAMPLES_PER_FLUTTER_PERIOD` samples per
+        period of the flutter mode (carried or released, at the initial speed).
+
+    Raises
+    ------
+    ConfigurationError
+        On invalid arguments, or a ``dt`` too long for the flutter mode.
     """
 
     def __init__(
@@ -59,6 +74,14 @@ class ReducedOrderPlant(SampledPlant):
             raise ConfigurationError("noise must be NoiseIntensities")
         self._variation = variation
         self._dt = float(dt)
+        # The released wing's mode is the faster one (RELEASED_FREQUENCY_RATIO).
+        fastest = max(
+            modal_parameters_at(
+                FlightCondition(condition.speed_ratio, stores), variation=variation
+            ).natural_frequency
+            for stores in StoresConfiguration
+        )
+        check_sample_interval(self._dt, fastest, "reduced-order plant")
         self._condition = condition
         self._model = reduced_model_at(condition, variation=variation, dt=self._dt)
         self._noise = noise

@@ -196,8 +196,8 @@ def test_rejections() -> None:
         FullOrderPlant(condition=FlightCondition(1.0, StoresConfiguration.RELEASED))
     with pytest.raises(ConfigurationError):
         FullOrderPlant(condition=FlightCondition(1.0), configuration=4)
-    with pytest.raises(ConfigurationError):
-        FullOrderPlant(condition=FlightCondition(1.0), dt=0.02)
+    with pytest.raises(ConfigurationError, match="samples its"):  # 2.4 samples per period
+        FullOrderPlant(condition=FlightCondition(1.0), dt=0.1)
 
 
 def test_stores_release_switches_configuration_2_to_3() -> None:
