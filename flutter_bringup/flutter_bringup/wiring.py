@@ -35,7 +35,7 @@ GRAPH_READERS: dict[str, tuple[str, ...]] = {
     MODAL_SENSOR.name: ('str', 'supervisor'),
     AILERON_COMMAND.name: ('plant', 'supervisor'),
     STR_STATE.name: (),
-    PLANT_STATUS.name: (),
+    PLANT_STATUS.name: ('supervisor',),  # the structural-limit verdict
     STRUCTURAL_STATE.name: (),
     SUPERVISOR_STATUS.name: ('plant',),  # only as the lockstep gate
     SUPERVISOR_EVENTS.name: (),

@@ -4,9 +4,12 @@
   service): publishes a StoresReleaseEvent, which the plant (coefficients change) and the STR
   (beta schedule) act on;
 * mode switch: asks the STR for ADAPTIVE mode once V/Vf reaches ``adaptive_onset_speed_ratio``;
-* divergence and controller-loss watch: publishes ``/diagnostics`` at 1 Hz and on change.
+* divergence and controller-loss watch: publishes ``/diagnostics`` at 1 Hz and on change;
+* relays the STR's fallback (``AileronCommand.fallback``) and the plant's structural-limit
+  verdict (``PlantStatus.diverged``) as events and in ``/diagnostics``.
 
-Every action is published as a SupervisorEvent.
+Every action is published as a SupervisorEvent. The parameters are read-only: they are read
+once at start-up, so a set at run time would report success and change nothing.
 """
 
 from __future__ import annotations
@@ -21,6 +24,7 @@ from flutter_msgs.msg import (
     AileronCommand,
     FlightCondition,
     ModalSensorSample,
+    PlantStatus,
     StoresReleaseEvent,
     SupervisorEvent,
     SupervisorStatus,
@@ -31,6 +35,7 @@ from flutter_node_common.graph import (
     DIAGNOSTICS_TOPIC,
     FLIGHT_CONDITION,
     MODAL_SENSOR,
+    PLANT_STATUS,
     RELEASE_STORES_SERVICE,
     SET_CONTROLLER_MODE_SERVICE,
     STORES_RELEASE,
@@ -42,7 +47,17 @@ from flutter_node_common.parameters import declare, float_range, int_range
 from flutter_node_common.publishing import wait_for_acknowledgements
 from flutter_node_common.readers import ReaderGate, declare_expected_readers
 from flutter_node_common.runtime import run_node
-from flutter_supervisor.watch import Health, LoopWatch
+from flutter_supervisor.watch import (
+    DivergenceReport,
+    Edge,
+    FlagEdges,
+    Health,
+    LoopWatch,
+    RefusedInputs,
+    release_sample,
+    usable_sample_time,
+    usable_speed_ratio,
+)
 
 __all__ = ['SupervisorNode', 'main']
 
@@ -50,13 +65,18 @@ __all__ = ['SupervisorNode', 'main']
 class SupervisorNode(Node):
     """Stores release, controller-mode management and health of the flutter loop."""
 
-    def __init__(self) -> None:
-        super().__init__('supervisor')
+    def __init__(self, **kwargs: object) -> None:
+        super().__init__('supervisor', **kwargs)  # type: ignore[arg-type]
+        # Read-only: every value is cached here, and nothing would apply a later set. The
+        # ranges refuse NaN and infinities at start-up, with the reason.
+        ro = {'read_only': True}
         self._release_time = declare(
             self,
             'stores_release_time',
             -1.0,
             'Release the stores at this simulated time [s]; negative = only on request',
+            value_range=float_range(-1.0e6, 1.0e6),
+            **ro,
         )
         self._onset_ratio = declare(
             self,
@@ -64,6 +84,7 @@ class SupervisorNode(Node):
             1.0,
             'Switch the STR to adaptive when V/Vf reaches this; 0 = never',
             value_range=float_range(0.0, 3.0),
+            **ro,
         )
         self._watch = LoopWatch(
             window=declare(
@@ -72,6 +93,7 @@ class SupervisorNode(Node):
                 100,
                 'Samples in the divergence-watch window',
                 value_range=int_range(1, 100000),
+                **ro,
             ),
             rms_y_limit=declare(
                 self,
@@ -79,6 +101,7 @@ class SupervisorNode(Node):
                 0.5,
                 'Rms y over the window that counts as divergence [g]',
                 value_range=float_range(0.0, 1e6),
+                **ro,
             ),
             saturation_limit=declare(
                 self,
@@ -86,6 +109,7 @@ class SupervisorNode(Node):
                 0.5,
                 'Share of saturated commands that counts as divergence',
                 value_range=float_range(0.0, 1.0),
+                **ro,
             ),
             loss_after=declare(
                 self,
@@ -93,6 +117,7 @@ class SupervisorNode(Node):
                 10,
                 'Sensor samples without a command that declare the STR lost',
                 value_range=int_range(1, 100000),
+                **ro,
             ),
         )
         self._lead = declare(
@@ -102,9 +127,13 @@ class SupervisorNode(Node):
             'Samples ahead of its effective sample that an event is sent; keeps lockstep '
             'runs deterministic while transport takes less than this',
             value_range=int_range(1, 100000),
+            **ro,
         )
         self._sample_index = 0
         self._dt = 0.01
+        self._fallback = FlagEdges()  # the STR's health monitor has the law on its fallback
+        self._divergence = DivergenceReport()
+        self._refused = RefusedInputs()
         self._last_condition: tuple[int, float] | None = None  # (sample index, V/Vf)
         self._switch_sample: int | None = None  # effective sample of the adaptive switch
         self._switch_failed = False
@@ -142,6 +171,11 @@ class SupervisorNode(Node):
         self.create_subscription(
             FlightCondition, FLIGHT_CONDITION.name, self._on_condition, qos_for(FLIGHT_CONDITION)
         )
+        # From construction, not behind the reader gate: the plant counts this reader before
+        # its sample 0 (flutter_bringup.wiring), and its divergence verdict must not be missed.
+        self.create_subscription(
+            PlantStatus, PLANT_STATUS.name, self._on_plant_status, qos_for(PLANT_STATUS)
+        )
         self.create_service(ReleaseStores, RELEASE_STORES_SERVICE, self._on_release_request)
         self._mode_client = self.create_client(SetControllerMode, SET_CONTROLLER_MODE_SERVICE)
         self.create_timer(1.0, self._publish_diagnostics)  # node clock: sim time in lockstep
@@ -167,12 +201,12 @@ class SupervisorNode(Node):
         self._sample_index = msg.sequence
         self._watch.on_sample(msg.y)
         if self._release_time >= 0.0 and not self._stores_released:
-            release_sample = round(self._release_time / self._dt)
-            if msg.sequence >= release_sample - self._lead:
+            scheduled = release_sample(self._release_time, self._dt)
+            if msg.sequence >= scheduled - self._lead:
                 self._release(
                     StoresReleaseEvent.SOURCE_SCHEDULE,
                     f'scheduled at t = {self._release_time:g} s',
-                    effective_sample=max(release_sample, msg.sequence + 1),
+                    effective_sample=max(scheduled, msg.sequence + 1),
                 )
         self._check_health()
         if self._awaiting_switch():
@@ -193,7 +227,7 @@ class SupervisorNode(Node):
     def _publish_status(self, sample: ModalSensorSample) -> None:
         status = SupervisorStatus(
             sample_index=sample.sequence,
-            health=int(self._health),
+            health=int(self._level()),
             rms_y=self._watch.rms_y,
             saturation_fraction=self._watch.saturation_fraction,
             controller_lost=self._watch.controller_lost,
@@ -206,16 +240,57 @@ class SupervisorNode(Node):
     def _on_command(self, msg: AileronCommand) -> None:
         self._watch.on_command(msg.saturated)
         self._str_mode = msg.mode
+        edge = self._fallback.update(msg.fallback)
+        if edge is Edge.RAISED:
+            self._event(
+                SupervisorEvent.ACTION_STR_FALLBACK,
+                f'STR on its fallback law from its command for sample {msg.sample_sequence}',
+            )
+            self._publish_diagnostics()
+        elif edge is Edge.CLEARED:
+            self._event(
+                SupervisorEvent.ACTION_STR_RESUMED,
+                f'STR back on its estimate from its command for sample {msg.sample_sequence}',
+            )
+            self._publish_diagnostics()
         self._maybe_switch_mode()
 
     def _on_condition(self, msg: FlightCondition) -> None:
-        self._speed_ratio = msg.speed_ratio
-        if msg.dt > 0.0:
+        # A field it cannot use is ignored (the rest of the message still counts), counted in
+        # /diagnostics and logged the first time.
+        if usable_sample_time(msg.dt):
             self._dt = msg.dt
+        else:
+            self._refuse('dt', msg.dt, msg.sample_index)
+        if not usable_speed_ratio(msg.speed_ratio):
+            self._refuse('speed_ratio', msg.speed_ratio, msg.sample_index)
+            return  # the switch timing needs the speed
+        self._speed_ratio = msg.speed_ratio
         if self._onset_ratio > 0.0 and self._switch_sample is None:
             self._switch_sample = self._onset_sample(msg.sample_index, msg.speed_ratio)
         self._last_condition = (msg.sample_index, msg.speed_ratio)
         self._maybe_switch_mode()
+
+    def _refuse(self, name: str, value: float, index: int) -> None:
+        if self._refused.refuse(name):
+            self.get_logger().warning(
+                f'flight_condition {name} = {value!r} at sample {index} ignored: not a usable '
+                f'value (further ones are counted in /diagnostics, refused_inputs)'
+            )
+
+    def _on_plant_status(self, msg: PlantStatus) -> None:
+        report = self._divergence
+        if not report.on_status(
+            msg.diverged, msg.divergence_sample, msg.divergence_time, msg.structural_limit
+        ):
+            return
+        detail = (
+            f'DIVERGED: the plant crossed its structural limit of {report.limit:g} g at '
+            f'sample {report.sample} (t = {report.time:.4f} s)'
+        )
+        self.get_logger().error(detail)
+        self._event(SupervisorEvent.ACTION_DIVERGED, detail, sample=report.sample)
+        self._publish_diagnostics()
 
     def _onset_sample(self, index: int, speed_ratio: float) -> int | None:
         """The sample at which V reaches the onset speed, once it is known well enough ahead.
@@ -230,8 +305,10 @@ class SupervisorNode(Node):
         rate = (speed_ratio - self._last_condition[1]) / (index - self._last_condition[0])
         if rate <= 0.0:
             return None
-        crossing = index + math.ceil((self._onset_ratio - speed_ratio) / rate - 1e-9)
-        return crossing if crossing - index <= self._lead else None
+        steps = (self._onset_ratio - speed_ratio) / rate
+        if not steps <= self._lead:  # also an infinite step count from a vanishing rate
+            return None
+        return index + math.ceil(steps - 1e-9)
 
     # -- stores release ---------------------------------------------------------------------
     def _on_release_request(
@@ -335,16 +412,41 @@ class SupervisorNode(Node):
             f'{"controller lost" if self._watch.controller_lost else "controller alive"}'
         )
 
+    def _level(self) -> Health:
+        """The loop's level: the watch's, at least WARN on fallback, ERROR once diverged."""
+        level = self._health
+        if self._fallback.state:
+            level = max(level, Health.WARN)
+        if self._divergence.diverged:
+            level = Health.ERROR
+        return Health(level)
+
+    def _diagnostic_message(self) -> str:
+        parts = [self._health_text()]
+        if self._fallback.state:
+            parts.append('STR on its fallback law')
+        if self._divergence.diverged:
+            d = self._divergence
+            parts.insert(0, f'DIVERGED at sample {d.sample} (t = {d.time:.4f} s)')
+        return '; '.join(parts)
+
     def _publish_diagnostics(self) -> None:
+        d = self._divergence
         status = DiagnosticStatus(
-            level=bytes([int(self._health)]),
+            level=bytes([int(self._level())]),
             name='flutter_str: loop',
             hardware_id='flutter',
-            message=self._health_text(),
+            message=self._diagnostic_message(),
             values=[
                 KeyValue(key='rms_y_g', value=f'{self._watch.rms_y:.6g}'),
                 KeyValue(key='saturation_fraction', value=f'{self._watch.saturation_fraction:.4f}'),
                 KeyValue(key='controller_lost', value=str(self._watch.controller_lost)),
+                KeyValue(key='str_fallback', value=str(self._fallback.state)),
+                KeyValue(key='str_fallback_entries', value=str(self._fallback.raised)),
+                KeyValue(key='diverged', value=str(d.diverged)),
+                KeyValue(key='divergence_sample', value=str(-1 if d.sample is None else d.sample)),
+                KeyValue(key='divergence_time', value=f'{d.time:.6g}'),
+                KeyValue(key='refused_inputs', value=self._refused.describe()),
                 KeyValue(key='speed_ratio', value=f'{self._speed_ratio:.4f}'),
                 KeyValue(key='stores_released', value=str(self._stores_released)),
                 KeyValue(key='sample_index', value=str(self._sample_index)),
@@ -354,10 +456,9 @@ class SupervisorNode(Node):
         array.header.stamp = self.get_clock().now().to_msg()
         self._diagnostics_pub.publish(array)
 
-    def _event(self, action: int, detail: str, *, mode: int = 0) -> None:
-        event = SupervisorEvent(
-            sample_index=self._sample_index, action=action, mode=mode, detail=detail
-        )
+    def _event(self, action: int, detail: str, *, mode: int = 0, sample: int | None = None) -> None:
+        index = self._sample_index if sample is None else max(0, sample)
+        event = SupervisorEvent(sample_index=index, action=action, mode=mode, detail=detail)
         event.header.stamp = self.get_clock().now().to_msg()
         self._event_pub.publish(event)
         self.get_logger().info(f'event at sample {self._sample_index}: {detail}')

@@ -1,14 +1,40 @@
-"""Divergence and controller-loss watches, free of rclpy so their rules are unit-tested."""
+"""The supervisor's watches and input rules, free of rclpy so that they are unit-tested.
+
+* :class:`LoopWatch`: divergence (rms y, saturation) and controller loss over a window;
+* :class:`FlagEdges`: the edges of a flag the supervisor relays (the STR's fallback);
+* :class:`DivergenceReport`: the plant's structural-limit verdict, taken once;
+* :class:`RefusedInputs` and the ``usable_*`` rules: message fields it cannot use.
+"""
 
 from __future__ import annotations
 
-from collections import deque
+import math
+from collections import Counter, deque
 from dataclasses import dataclass, field
-from enum import IntEnum
+from enum import Enum, IntEnum
 
 import numpy as np
 
-__all__ = ['Health', 'LoopWatch']
+__all__ = [
+    'MAX_SAMPLE_TIME',
+    'MIN_SAMPLE_TIME',
+    'DivergenceReport',
+    'Edge',
+    'FlagEdges',
+    'Health',
+    'LoopWatch',
+    'RefusedInputs',
+    'release_sample',
+    'usable_sample_time',
+    'usable_speed_ratio',
+]
+
+#: Sample times a FlightCondition may carry [s]: those of the plant's sample_rate range
+#: (1 to 5000 Hz). Outside it the release and switch samples would be nonsense (dt = inf
+#: put the scheduled release at sample 0).
+MIN_SAMPLE_TIME = 1.0 / 5000.0
+MAX_SAMPLE_TIME = 1.0
+_REL_TOL = 1e-9
 
 
 class Health(IntEnum):
@@ -79,3 +105,112 @@ class LoopWatch:
         if self.controller_lost or (self.diverging and self.saturation_fraction > 0.9):
             return Health.ERROR
         return Health.WARN if self.diverging else Health.OK
+
+
+class Edge(Enum):
+    """A change of a watched flag."""
+
+    RAISED = 'raised'
+    CLEARED = 'cleared'
+
+
+@dataclass
+class FlagEdges:
+    """Edges of a boolean the supervisor relays, such as ``AileronCommand.fallback``.
+
+    Attributes
+    ----------
+    state : bool
+        The flag's current value.
+    raised : int
+        How many times it went from False to True.
+    """
+
+    state: bool = False
+    raised: int = 0
+
+    def update(self, value: bool) -> Edge | None:
+        """Take the flag's value from one message; return the edge it makes, if any."""
+        value = bool(value)
+        if value == self.state:
+            return None
+        self.state = value
+        if value:
+            self.raised += 1
+            return Edge.RAISED
+        return Edge.CLEARED
+
+
+@dataclass
+class DivergenceReport:
+    """The plant's verdict that the run diverged (PlantStatus.diverged), taken once.
+
+    The plant stops at its structural limit, so the verdict never clears.
+    """
+
+    sample: int | None = None
+    time: float = math.nan
+    limit: float = math.nan
+
+    def on_status(self, diverged: bool, sample: int, time: float, limit: float) -> bool:
+        """Take one plant status; True the first time it reports the divergence."""
+        if not diverged or self.sample is not None:
+            return False
+        self.sample, self.time, self.limit = int(sample), float(time), float(limit)
+        return True
+
+    @property
+    def diverged(self) -> bool:
+        """True once the plant reported its structural limit crossed."""
+        return self.sample is not None
+
+
+def usable_speed_ratio(value: float) -> bool:
+    """A V/Vf the supervisor can act on: finite and >= 0."""
+    return math.isfinite(value) and value >= 0.0
+
+
+def usable_sample_time(value: float) -> bool:
+    """A sample time [s] in the plant's range (:data:`MIN_SAMPLE_TIME`, :data:`MAX_SAMPLE_TIME`)."""
+    low, high = MIN_SAMPLE_TIME * (1.0 - _REL_TOL), MAX_SAMPLE_TIME * (1.0 + _REL_TOL)
+    return math.isfinite(value) and low <= value <= high
+
+
+def release_sample(release_time: float, dt: float) -> int:
+    """The sample at which a release scheduled at ``release_time`` [s] takes effect.
+
+    Raises
+    ------
+    ValueError
+        If either is not finite, or ``dt`` is not a usable sample time.
+    """
+    if not math.isfinite(release_time) or not usable_sample_time(dt):
+        raise ValueError(f'no release sample for t = {release_time!r} s at dt = {dt!r} s')
+    return round(release_time / dt)
+
+
+@dataclass
+class RefusedInputs:
+    """Counts the message fields the supervisor refused, per field.
+
+    Attributes
+    ----------
+    counts : Counter
+        Refusals per field name.
+    """
+
+    counts: Counter[str] = field(default_factory=Counter)
+
+    def refuse(self, name: str) -> bool:
+        """Count one refused value of field ``name``; True the first time (log it then)."""
+        self.counts[name] += 1
+        return self.counts[name] == 1
+
+    @property
+    def total(self) -> int:
+        """Refused values over every field."""
+        return sum(self.counts.values())
+
+    def describe(self) -> str:
+        """``'dt 2, speed_ratio 1'``, or ``'none'``."""
+        return ', '.join(f'{k} {n}' for k, n in sorted(self.counts.items())) or 'none'
