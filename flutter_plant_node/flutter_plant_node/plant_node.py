@@ -1,4 +1,4 @@
-"""Plant node: the flutter model, sampled at 100 Hz, closed through DDS.
+"""Plant node: the flutter model, sampled at ``sample_rate`` (100 Hz), closed through DDS.
 
 Publishes the combined modal sensor sample ``y_t``; applies the aileron command answering
 ``y_{t-1}`` (k = 1) before producing ``y_t``. Two clocking modes:
@@ -9,6 +9,11 @@ Publishes the combined modal sensor sample ``y_t``; applies the aileron command 
 * lockstep: the plant advances one sample as soon as the command answering the previous one
   arrives, and publishes ``/clock``; the other nodes run with ``use_sim_time``. A missing
   answer is waited for ``lockstep_timeout`` seconds of wall time, then treated as a miss.
+
+Both models are discretised at ``1 / sample_rate`` (model and noise), so the rate changes the
+clock, not the physics. When ``|y|`` crosses ``structural_limit`` the run is declared diverged:
+the plant publishes PlantStatus at once, stops producing samples and exits with
+``EXIT_DIVERGED``.
 """
 
 from __future__ import annotations
@@ -56,8 +61,13 @@ from flutter_node_common.graph import (
 from flutter_node_common.parameters import declare, float_range, int_range
 from flutter_node_common.publishing import GuardedPublisher, wait_for_acknowledgements
 from flutter_node_common.readers import declare_expected_readers, describe_shortfall, shortfall
-from flutter_node_common.runtime import run_node
+from flutter_node_common.runtime import EXIT_DIVERGED, run_node
 from flutter_plant_node.loop_timing import CommandLatch, LossAction
+from flutter_plant_node.structural_limit import (
+    DEFAULT_STRUCTURAL_LIMIT,
+    Divergence,
+    StructuralLimit,
+)
 
 if TYPE_CHECKING:
     from builtin_interfaces.msg import Time as TimeMsg
@@ -74,8 +84,8 @@ _STORES_TO_MSG = {
 class PlantNode(Node):
     """Runs the reduced-order flutter plant and exchanges y and u over DDS."""
 
-    def __init__(self) -> None:
-        super().__init__('plant')
+    def __init__(self, **kwargs: object) -> None:
+        super().__init__('plant', **kwargs)  # type: ignore[arg-type]
         self.exit_code = 0
         self._declare_parameters()
         p = self._params
@@ -84,20 +94,31 @@ class PlantNode(Node):
             speed_ratio=self._speed_at(0.0), stores=StoresConfiguration.CARRIED
         )
         noise = NoiseIntensities(gust=p['gust_intensity'], sensor=p['sensor_noise_intensity'])
-        if p['plant_model'] == 'reduced':
-            self._plant = ReducedOrderPlant(
-                condition=self._condition, noise=noise, seed=p['seed'], variation=p['variation']
-            )
-            self._model_name = 'reduced'
-        else:
-            self._plant = FullOrderPlant(
-                condition=self._condition,
-                configuration=p['configuration'],
-                noise=noise,
-                seed=p['seed'],
-                variation=p['variation'],
-            )
-            self._model_name = f'full_order/configuration_{p["configuration"]}'
+        try:
+            # The model and its noise are discretised at the sample interval of the clock.
+            if p['plant_model'] == 'reduced':
+                self._plant = ReducedOrderPlant(
+                    condition=self._condition,
+                    noise=noise,
+                    seed=p['seed'],
+                    variation=p['variation'],
+                    dt=self._dt,
+                )
+                self._model_name = 'reduced'
+            else:
+                self._plant = FullOrderPlant(
+                    condition=self._condition,
+                    configuration=p['configuration'],
+                    noise=noise,
+                    seed=p['seed'],
+                    variation=p['variation'],
+                    dt=self._dt,
+                )
+                self._model_name = f'full_order/configuration_{p["configuration"]}'
+        except FlutterCoreError as error:  # e.g. a sample rate too low for the flutter mode
+            self.get_logger().fatal(f'plant cannot start: {error}')
+            raise
+        self._limit = StructuralLimit(p['structural_limit'])
         self._truth = self._plant.model  # second-order truth; costly to refit for full order
         self._truth_index = -1
         self._latch = CommandLatch(
@@ -332,6 +353,25 @@ class PlantNode(Node):
                 value_range=int_range(1, 100000),
                 **ro,
             ),
+            'supervisor_loss_samples': declare(
+                self,
+                'supervisor_loss_samples',
+                10,
+                'Lockstep: consecutive samples without the supervisor status after which the '
+                'supervisor is taken as gone and lockstep stops waiting for it',
+                value_range=int_range(1, 100000),
+                **ro,
+            ),
+            'structural_limit': declare(
+                self,
+                'structural_limit',
+                DEFAULT_STRUCTURAL_LIMIT,
+                'Structural limit on |y| [g]: a sample beyond it (or a non-finite y) declares '
+                'the run diverged, and the plant stops and exits with EXIT_DIVERGED (3); '
+                '0 = no limit',
+                value_range=float_range(0.0, 1e6),
+                **ro,
+            ),
             'wait_for_subscribers': declare(
                 self,
                 'wait_for_subscribers',
@@ -469,7 +509,7 @@ class PlantNode(Node):
             return
         if self._gate_on_supervisor and self._supervisor_done < self._index:
             self._supervisor_misses += 1
-            if self._supervisor_misses >= self._latch.loss_after:
+            if self._supervisor_misses >= self._params['supervisor_loss_samples']:
                 self._gate_on_supervisor = False  # the supervisor is gone: stop waiting for it
                 self.get_logger().error('no supervisor status: lockstep no longer waits for it')
         elif self._gate_on_supervisor:
@@ -494,6 +534,10 @@ class PlantNode(Node):
             self._condition = condition
             self._plant.set_condition(condition)
         self._publish_sample(y)
+        crossing = self._limit.check(self._index, self._index * self._dt, y)
+        if crossing is not None:
+            self._diverge(crossing)
+            return
         self._publish_condition()
         rate = max(1, round(self._params['sample_rate']))
         if missed or self._index % rate == 0:
@@ -564,6 +608,7 @@ class PlantNode(Node):
         self._condition_changed = False
 
     def _publish_status(self) -> None:
+        crossing = self._limit.crossing
         msg = PlantStatus(
             sample_index=max(self._index, 0),
             deadline_misses=self._latch.deadline_misses,
@@ -571,6 +616,10 @@ class PlantNode(Node):
             holding_command=self._latch.consecutive_misses > 0,
             loss_action=self._latch.loss_action.value,
             applied_command=self._latch.applied,
+            structural_limit=float(self._limit.limit),
+            diverged=crossing is not None,
+            divergence_sample=-1 if crossing is None else crossing.sample,
+            divergence_time=float('nan') if crossing is None else crossing.time,
         )
         msg.header.stamp = self._stamp()
         self._status_pub.publish(msg)
@@ -607,7 +656,17 @@ class PlantNode(Node):
         self._condition = released
         self._condition_changed = True  # publish it with the sample
 
-    # -- shutdown ---------------------------------------------------------------------------
+    # -- divergence and shutdown ------------------------------------------------------------
+    def _diverge(self, crossing: Divergence) -> None:
+        """The wing failed: say so, and end the run the way a finite duration ends it."""
+        self.exit_code = EXIT_DIVERGED
+        self.get_logger().error(
+            f'DIVERGED: |y| = {abs(crossing.y):.4g} g at sample {crossing.sample} '
+            f'(t = {crossing.time:.4f} s) is beyond the structural limit of '
+            f'{self._limit.limit:g} g; the run stops here'
+        )
+        self._finish()  # publishes the PlantStatus with the divergence first
+
     def _finish(self) -> None:
         self._finished = True
         self._publish_status()
