@@ -144,6 +144,22 @@ def test_a_rate_the_model_cannot_do_is_refused_at_start_up(ros_env: dict, tmp_pa
     assert 'needs at least 8 (a sample rate of 37.9 Hz or more)' in out, out
 
 
+@pytest.mark.timeout(60)
+def test_the_first_sample_obeys_the_limit_too(ros_env: dict) -> None:
+    # y_0 is sensor noise of about 2e-3 g: beyond a 1e-9 g limit.
+    run = subprocess.run(
+        _plant_command(structural_limit=1e-9, wait_for_subscribers=0, startup_settle=0.0),
+        env=ros_env,
+        capture_output=True,
+        text=True,
+        timeout=45,
+        check=False,
+    )
+    out = run.stdout + run.stderr
+    assert run.returncode == EXIT_DIVERGED, out
+    assert 'at sample 0 (t = 0.0000 s)' in out and 'finished 1 samples' in out, out
+
+
 @pytest.mark.timeout(180)
 def test_open_loop_run_at_1p3_vf_ends_diverged_on_the_structural_limit(
     ros_domain: int, ros_env: dict, tmp_path: Path

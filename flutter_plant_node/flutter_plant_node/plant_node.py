@@ -459,6 +459,10 @@ class PlantNode(Node):
         self._started = True
         self._publish_condition(force=True)
         self._publish_sample(self._plant.output)
+        crossing = self._limit.check(0, 0.0, self._plant.output)
+        if crossing is not None:  # every sample obeys the rule, the first one too
+            self._diverge(crossing)
+            return
         if not self._params['lockstep']:
             self._loop_timer.reset()
 
