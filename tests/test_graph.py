@@ -240,6 +240,11 @@ def test_bad_parameter_is_rejected_and_node_keeps_running(
         ok, reason = outcomes[name]
         assert not ok and reason, f'{name}: bad value accepted'
     assert outcomes['lambda_prime'][0], outcomes['lambda_prime']
+    # Every refusal, the range check rclpy makes before any callback included, is in the
+    # node's own log with its reason.
+    log = (run.result.run_dir / 'logs' / 'str.log').read_text()
+    for name in ('beta', 'p0_choice', 'design_b0'):
+        assert f'parameter change refused ({name}=' in log, f'{name}: refusal not logged'
     # The STR kept answering after the changes (it may lag while a change is applied; the
     # lag is not the point here).
     after = [c for c in run.of('aileron_command') if c.sample_sequence > count_at_change[0]]

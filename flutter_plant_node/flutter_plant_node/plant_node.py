@@ -58,7 +58,7 @@ from flutter_node_common.graph import (
     SUPERVISOR_STATUS,
     qos_for,
 )
-from flutter_node_common.parameters import declare, float_range, int_range
+from flutter_node_common.parameters import LoggedParameterChanges, declare, float_range, int_range
 from flutter_node_common.publishing import GuardedPublisher, wait_for_acknowledgements
 from flutter_node_common.readers import declare_expected_readers, describe_shortfall, shortfall
 from flutter_node_common.runtime import EXIT_DIVERGED, run_node
@@ -81,7 +81,7 @@ _STORES_TO_MSG = {
 }
 
 
-class PlantNode(Node):
+class PlantNode(LoggedParameterChanges, Node):
     """Runs the reduced-order flutter plant and exchanges y and u over DDS."""
 
     def __init__(self, **kwargs: object) -> None:

@@ -43,7 +43,7 @@ from flutter_node_common.graph import (
     SUPERVISOR_STATUS,
     qos_for,
 )
-from flutter_node_common.parameters import declare, float_range, int_range
+from flutter_node_common.parameters import LoggedParameterChanges, declare, float_range, int_range
 from flutter_node_common.publishing import wait_for_acknowledgements
 from flutter_node_common.readers import ReaderGate, declare_expected_readers
 from flutter_node_common.runtime import run_node
@@ -62,7 +62,7 @@ from flutter_supervisor.watch import (
 __all__ = ['SupervisorNode', 'main']
 
 
-class SupervisorNode(Node):
+class SupervisorNode(LoggedParameterChanges, Node):
     """Stores release, controller-mode management and health of the flutter loop."""
 
     def __init__(self, **kwargs: object) -> None:
