@@ -22,7 +22,6 @@ from __future__ import annotations
 import dataclasses
 import functools
 import hashlib
-import json
 import math
 from dataclasses import dataclass
 from typing import Any
@@ -92,12 +91,16 @@ def design_lambda_prime(plant: str, configuration: int | None) -> float:
 
 
 def _number(name: str, value: object, *, optional: bool = False) -> float | None:
-    if value is None and optional:
+    kind = type(value)
+    if kind is float or kind is int:  # the common case first: campaigns build many points
+        x = float(value)  # type: ignore[arg-type]
+    elif value is None and optional:
         return None
-    if isinstance(value, bool) or not isinstance(value, int | float):
-        kind = "a number or null" if optional else "a number"
-        raise PointError(f"{name} must be {kind}, got {value!r}")
-    x = float(value)
+    elif isinstance(value, int | float) and not isinstance(value, bool):
+        x = float(value)
+    else:
+        expected = "a number or null" if optional else "a number"
+        raise PointError(f"{name} must be {expected}, got {value!r}")
     if not math.isfinite(x):
         raise PointError(f"{name} must be finite, got {value!r}")
     return x
@@ -310,9 +313,10 @@ class CampaignPoint:
 
     @functools.cached_property
     def id(self) -> str:
-        """Stable id: the first 16 hex digits of SHA-256 of the canonical JSON of
-        :meth:`identity` (keys sorted, floats as their shortest round-trip repr)."""
-        text = json.dumps(self.identity(), sort_keys=True, separators=(",", ":"))
+        """Stable id: the first 16 hex digits of SHA-256 of the canonical text of
+        :meth:`identity`: ``name=repr(value)`` pairs sorted by name, so floats appear as
+        their shortest round-trip repr and the id does not depend on the field order."""
+        text = ";".join(f"{k}={getattr(self, k)!r}" for k in _SORTED_IDENTITY)
         return hashlib.sha256(text.encode()).hexdigest()[:16]
 
     def to_dict(self) -> dict[str, Any]:
@@ -382,6 +386,7 @@ class CampaignPoint:
 
 #: Fields that make up a point's identity (all but the ``study`` label).
 IDENTITY_FIELDS = tuple(f.name for f in dataclasses.fields(CampaignPoint) if f.name != "study")
+_SORTED_IDENTITY = tuple(sorted(IDENTITY_FIELDS))
 
 
 def undefined_reason(point: CampaignPoint) -> str | None:
