@@ -42,6 +42,7 @@ __all__ = [
     "RESULT_SCHEMA",
     "ROW_SCHEMA",
     "SimulatorOutput",
+    "canonical_rows",
     "to_table",
 ]
 
@@ -149,3 +150,18 @@ def to_table(points: Sequence[CampaignPoint], output: SimulatorOutput) -> pa.Tab
         if f.name not in _FLOAT_RESULTS:
             data[f.name] = cols[f.name]
     return pa.Table.from_pydict(data, schema=ROW_SCHEMA)
+
+
+def canonical_rows(table: pa.Table) -> list[tuple[Any, ...]]:
+    """The rows as tuples sorted by id, NaN replaced by the string ``"nan"``.
+
+    Two tables hold the same results exactly when their canonical rows are equal (Arrow's
+    own equality holds NaN unequal to itself). The ``study`` label is left out: it does not
+    enter a run.
+    """
+    names = [n for n in table.column_names if n != "study"]
+    rows = table.select(names).sort_by("id").to_pylist()
+    return [
+        tuple("nan" if isinstance(v, float) and math.isnan(v) else v for v in r.values())
+        for r in rows
+    ]
