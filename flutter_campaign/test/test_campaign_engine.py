@@ -9,6 +9,7 @@ simulated time) and clusters small (1-2 workers), so the module takes well under
 from __future__ import annotations
 
 import contextlib
+import importlib.util
 import os
 import signal
 import subprocess
@@ -23,7 +24,13 @@ import pytest
 
 import flutter_campaign
 import flutter_core
-from flutter_campaign.engine import evaluate, open_client, run_campaign, run_chunk
+from flutter_campaign.engine import (
+    dashboard_status,
+    evaluate,
+    open_client,
+    run_campaign,
+    run_chunk,
+)
 from flutter_campaign.points import CampaignPoint
 from flutter_campaign.rows import canonical_rows
 from flutter_campaign.simulate import SIMULATOR
@@ -197,3 +204,12 @@ def test_a_killed_campaign_resumes_without_losing_or_repeating_a_run(
     assert len(ids) == len(set(ids)), "a run was written twice"
     assert set(ids) == {p.id for p in points}, "a run was lost"
     assert canonical_rows(rows) == canonical_rows(run_chunk(points))
+
+
+def test_the_dashboard_line_says_why_there_is_none(client: Client) -> None:
+    line = dashboard_status(client)
+    if importlib.util.find_spec("bokeh") is None:
+        assert "not available (bokeh is not installed" in line
+        assert "/info/main/workers.html" in line
+    else:
+        assert line.startswith("dashboard: http")
