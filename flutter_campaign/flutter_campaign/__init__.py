@@ -26,7 +26,7 @@ from .points import CONTROLLERS, PLANTS, CampaignPoint, design_lambda_prime, und
 from .rows import POINT_SCHEMA, RESULT_SCHEMA, ROW_SCHEMA, canonical_rows, to_table
 from .simulate import SIMULATOR, simulate_points
 from .spec import FACTORS, Campaign, Expansion, Study, load_campaign, parse_campaign
-from .store import ResultStore, StoreIdentity
+from .store import ResultStore, StoreIdentity, read_results
 
 __all__ = [
     "CONTROLLERS",
@@ -58,6 +58,7 @@ __all__ = [
     "load_campaign",
     "open_client",
     "parse_campaign",
+    "read_results",
     "run_campaign",
     "run_chunk",
     "simulate_points",

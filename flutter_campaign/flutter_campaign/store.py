@@ -5,8 +5,12 @@ Layout of a results directory::
     part-000001-<digest>.parquet   rows of one finished chunk (ROW_SCHEMA)
     part-000002-<digest>.parquet
     ...
-    manifest.json                  campaign, point set, simulator, parts and row counts
+    _manifest.json                 campaign, point set, simulator, parts and row counts
     .lock                          held (flock) by the process that writes
+
+Parquet readers that take a directory (``pyarrow.parquet.read_table(DIR)``, Dask, DuckDB)
+skip names starting with ``_`` or ``.``, so they read exactly the rows: the manifest, the
+lock and a temporary file are all named so.
 
 Only the process that holds the lock writes, and it writes a part as a temporary file that
 it renames into place once complete (``os.replace``: atomic on POSIX) and syncs the
@@ -35,10 +39,10 @@ import pyarrow.parquet as pq
 from .errors import ResultsError
 from .rows import ROW_SCHEMA
 
-__all__ = ["MANIFEST", "ResultStore", "StoreIdentity"]
+__all__ = ["MANIFEST", "ResultStore", "StoreIdentity", "read_results"]
 
 #: File name of the manifest in a results directory.
-MANIFEST = "manifest.json"
+MANIFEST = "_manifest.json"
 _FORMAT = 1
 _LOCK = ".lock"
 _TMP_SUFFIX = ".tmp"
@@ -76,7 +80,7 @@ def _fsync_dir(path: Path) -> None:
 
 def _atomic_write(path: Path, write: Any) -> None:
     """``write(tmp_path)``, fsync, rename to ``path``, fsync the directory."""
-    tmp = path.with_name(path.name + _TMP_SUFFIX)
+    tmp = path.with_name(f".{path.name}{_TMP_SUFFIX}")
     write(tmp)
     with tmp.open("rb") as f:
         os.fsync(f.fileno())
@@ -125,7 +129,7 @@ class ResultStore:
             ) from exc
         self._lock = lock
         try:
-            for tmp in self._dir.glob(f"*{_TMP_SUFFIX}"):
+            for tmp in self._dir.glob(f".*{_TMP_SUFFIX}"):
                 tmp.unlink()  # a write that a crash interrupted: its chunk was not recorded
             self._scan()
             self._manifest = self._read_manifest()
@@ -210,8 +214,7 @@ class ResultStore:
 
     def read(self) -> pa.Table:
         """Every row written (:data:`~flutter_campaign.rows.ROW_SCHEMA`), in part order."""
-        tables = [pq.read_table(p, schema=ROW_SCHEMA) for p in self._part_files()]
-        return pa.concat_tables(tables) if tables else ROW_SCHEMA.empty_table()
+        return read_results(self._dir)
 
     # -- writing ------------------------------------------------------------------------------
     def bind(self, identity: StoreIdentity, *, extend: bool = False) -> None:
@@ -296,3 +299,13 @@ class ResultStore:
             tmp.write_text(text, encoding="utf-8")
 
         _atomic_write(self._dir / MANIFEST, write)
+
+
+def read_results(directory: str | Path) -> pa.Table:
+    """Every row of a results directory, in part order (no lock needed: parts are complete).
+
+    ``pyarrow.parquet.read_table(directory)`` reads the same rows.
+    """
+    parts = sorted(Path(directory).glob("part-*.parquet"))
+    tables = [pq.read_table(p, schema=ROW_SCHEMA) for p in parts]
+    return pa.concat_tables(tables) if tables else ROW_SCHEMA.empty_table()

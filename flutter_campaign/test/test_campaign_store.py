@@ -6,6 +6,7 @@ import json
 from pathlib import Path
 
 import pyarrow as pa
+import pyarrow.parquet as pq
 import pytest
 
 from flutter_campaign import store as store_module
@@ -41,6 +42,8 @@ def test_parts_round_trip_and_the_manifest_lists_them(
         assert store.rows == len(POINTS)
         assert store.identity == IDENTITY
         assert canonical_rows(store.read()) == canonical_rows(pa.concat_tables(tables))
+    # Any Parquet reader given the directory reads exactly the rows.
+    assert canonical_rows(pq.read_table(tmp_path)) == canonical_rows(pa.concat_tables(tables))
     manifest = json.loads((tmp_path / MANIFEST).read_text())
     assert manifest["rows"] == len(POINTS)
     assert [p["rows"] for p in manifest["parts"]] == [3, 3]
@@ -66,7 +69,7 @@ def test_a_crash_mid_write_leaves_no_part(
         assert store.done_ids() == {p.id for p in POINTS[:3]}
         store.write_part(tables[1])
         assert store.rows == len(POINTS)
-    assert not list(tmp_path.glob("*.tmp"))
+    assert not list(tmp_path.glob(".*.tmp"))
 
 
 def test_a_crash_between_part_and_manifest_loses_nothing(
