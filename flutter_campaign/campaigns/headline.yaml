@@ -1,6 +1,6 @@
 # Headline flight-envelope campaign: 180 000 runs over the reduced-order plant and the three
 # full-order stores configurations. Sized for the batch simulator (flutter_core.batch); on
-# the scalar seam it is about 60 CPU-hours. Count and check it with
+# the scalar seam it is about 5 CPU-hours (flutter_campaign/README.md). Count and check it with
 #   campaign check flutter_campaign/campaigns/headline.yaml
 name: headline
 description: >
