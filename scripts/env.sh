@@ -24,3 +24,21 @@ if [ -f "$FLUTTER_ROOT/ros2_ws/install/setup.bash" ]; then
   # shellcheck disable=SC1091
   . "$FLUTTER_ROOT/ros2_ws/install/setup.bash"
 fi
+# The project's executables on PATH, where `ros2 run PKG EXE` finds them: ament_python
+# installs console scripts in `<prefix>/lib/<pkg>/`, not in a bin/ folder, so without this
+# `run_scenario`, `analyze`, `bag_info`, ... are not found. Every package of the overlay that
+# is in the ament index and has such a folder is added: a new package or executable needs
+# nothing here.
+for _flutter_lib in "$FLUTTER_ROOT"/ros2_ws/install/*/lib/*/; do
+  _flutter_lib="${_flutter_lib%/}"
+  _flutter_pkg="${_flutter_lib##*/}"
+  _flutter_prefix="${_flutter_lib%/lib/*}"
+  [ "${_flutter_prefix##*/}" = "$_flutter_pkg" ] || continue  # lib/python3.11 and the like
+  [ -f "$_flutter_prefix/share/ament_index/resource_index/packages/$_flutter_pkg" ] || continue
+  case ":$PATH:" in
+    *":$_flutter_lib:"*) ;;
+    *) PATH="$_flutter_lib:$PATH" ;;
+  esac
+done
+export PATH
+unset _flutter_lib _flutter_pkg _flutter_prefix
