@@ -17,6 +17,12 @@ Definitions (``docs/analysis.md`` has the long form):
   the event), it is ``(j* - W + 1 - k) dt`` for the first ``j*`` after which every ``r_j`` up
   to the next event stays below ``threshold = settle_factor * rms y*`` (``rms y*``: the
   known-parameter optimum after the event); ``None`` if it never does.
+* **Verdict**: ``stable``, or ``diverged at t = ... s (sample ...)``: from the plant's
+  ``PlantStatus`` divergence fields when the bag has them (the plant stops there), else the
+  first sample with ``|y| > DIVERGENCE_LIMIT_G`` or non-finite ``y`` (the rule of
+  ``flutter_core.simulation.simulate_closed_loop``). A scenario that is meant to diverge says
+  so (``expect: diverged``); the verdict says whether the run did what was expected. Every
+  figure of a diverged run includes the divergence, and the report marks them so.
 * **Estimator convergence** in an adaptive phase: ``theta_bar`` is the mean of ``theta`` over
   the last 20 % of the phase (at least 1 s); the time is from the phase start to the first
   sample after which every component stays within ``tolerance * ||theta_bar||`` of
@@ -51,11 +57,76 @@ __all__ = [
     'OptimumTable',
     'PhaseMetrics',
     'SettlingMetrics',
+    'Verdict',
     'compute_metrics',
     'known_parameter_optimum',
+    'sensor_verdict',
 ]
 
 ADAPTIVE = 2
+
+
+#: ``|y|`` beyond which a run without the plant's own verdict counts as diverged [g]: the
+#: ``divergence_limit`` of ``flutter_core.simulation.simulate_closed_loop``.
+DIVERGENCE_LIMIT_G = 10.0
+_EXPECTED_DIVERGENCE = 'diverged'
+
+
+@dataclass(frozen=True)
+class Verdict:
+    """Whether a run stayed stable, and whether that is the outcome its scenario expects.
+
+    Attributes
+    ----------
+    diverged : bool
+        The run diverged.
+    sample, t : int or None, float or None
+        Sample index and simulated time [s] of the divergence (``None``: stable, or unknown).
+    source : str
+        Where the verdict comes from: ``plant`` (its ``PlantStatus`` or exit status) or
+        ``sensor`` (``|y| > DIVERGENCE_LIMIT_G``).
+    expect : str or None
+        The scenario's ``expect`` (``stable`` or ``diverged``); ``None``: not stated.
+    """
+
+    diverged: bool
+    sample: int | None = None
+    t: float | None = None
+    source: str = ''
+    expect: str | None = None
+
+    @property
+    def outcome(self) -> str:
+        """``stable`` or ``diverged``."""
+        return _EXPECTED_DIVERGENCE if self.diverged else 'stable'
+
+    @property
+    def as_expected(self) -> bool:
+        """True unless the scenario expects the other outcome."""
+        return self.expect is None or self.expect == self.outcome
+
+    def describe(self) -> str:
+        """``stable`` or ``diverged at t = 2.27 s (sample 227)``, and what was expected."""
+        text = self.outcome
+        if self.diverged:
+            if self.t is not None and self.sample is not None:
+                text += f' at t = {self.t:.2f} s (sample {self.sample})'
+            else:
+                text += ' (time unknown: no plant status recorded)'
+        if self.expect == self.outcome == _EXPECTED_DIVERGENCE:
+            text += ' (expected)'
+        elif not self.as_expected:
+            text += f' (UNEXPECTED: the scenario expects {self.expect})'
+        return text
+
+
+def sensor_verdict(data: RunData, limit: float = DIVERGENCE_LIMIT_G) -> Verdict:
+    """The verdict from the sensor stream: diverged at the first recorded ``|y| > limit``."""
+    bad = np.flatnonzero(data.recorded & ~(np.abs(data.y) <= limit))
+    if not bad.size:
+        return Verdict(diverged=False, source='sensor')
+    row = int(bad[0])
+    return Verdict(True, int(data.sample[row]), float(data.t[row]), 'sensor')
 
 
 @dataclass(frozen=True)
@@ -132,20 +203,33 @@ class Metrics:
     settling: tuple[SettlingMetrics, ...] = ()
     convergence: tuple[ConvergenceMetrics, ...] = ()
     events: tuple[dict[str, Any], ...] = field(default=())
+    verdict: Verdict = Verdict(diverged=False)
 
     def to_dict(self) -> dict[str, Any]:
         """Plain dict; non-finite floats become ``None`` (JSON has no NaN/inf)."""
-        return _clean(asdict(self))
+        out = _clean(asdict(self))
+        out['verdict'].update(
+            outcome=self.verdict.outcome,
+            as_expected=self.verdict.as_expected,
+            text=self.verdict.describe(),
+        )
+        return out
 
     def to_markdown(self) -> str:
-        """Summary list and tables (GitHub markdown)."""
+        """The verdict first, then the summary list and tables (GitHub markdown)."""
+        diverged = self.verdict.diverged
+        after = self.verdict.sample
+        mark = ' (diverged run: includes the divergence)' if diverged else ''
         lines = [
+            f'**Verdict: {self.verdict.describe()}**',
+            '',
             f'**Run** `{self.run}`: {self.samples} samples, {self.duration_s:.2f} s '
             f'(dt = {self.dt:g} s); lambda\' = {self.lambda_prime:.4g}, '
             f'b0_bar = {self.b0_bar:.4g}, q0 = lambda\'^2/b0_bar = {self.q0_bar:.4g}',
             '',
             f'- rms y {_f(self.rms_y)} g, rms u {_f(self.rms_u)} rad, '
-            f'saturated {_f(self.saturated_percent, 2)} % (limit +/-{self.actuator_limit:g} rad)',
+            f'saturated {_f(self.saturated_percent, 2)} % (limit +/-{self.actuator_limit:g} rad)'
+            + mark,
             f'- deadline misses {self.deadline_misses}, late commands {self.late_commands}, '
             f'samples dropped by the STR {self.rejected_samples}, '
             f'sensor samples missing from the bag {self.missing_samples} '
@@ -161,6 +245,12 @@ class Metrics:
             '| sat [%] | J [g^2] | J* [g^2] | J/J* |',
             '|---|---|---|---|---|---|---|---|---|---|---|---|',
         ]
+        if diverged:
+            lines.insert(
+                -2,
+                'Phases marked "diverged" reach past the divergence: their figures measure '
+                'the divergence, not the regulation.\n',
+            )
         for p in self.phases:
             speed = (
                 f'{p.speed_ratio_min:.3f}'
@@ -169,7 +259,8 @@ class Metrics:
             )
             lines.append(
                 f'| {p.index} | {p.start_sample}-{p.stop_sample - 1} '
-                f'| {p.t_start:.2f}-{p.t_stop:.2f} | {p.mode} | {p.stores} | {speed} '
+                f'| {p.t_start:.2f}-{p.t_stop:.2f} | {p.mode}{_diverged_in(p, diverged, after)} '
+                f'| {p.stores} | {speed} '
                 f'| {_f(p.rms_y)} | {_f(p.rms_u)} | {_f(p.saturated_percent, 2)} '
                 f'| {_f(p.cost)} | {_f(p.optimal_cost)} | {_f(p.cost_ratio, 3)} |'
             )
@@ -206,6 +297,13 @@ class Metrics:
                     f'| {"not converged" if c.time_s is None else f"{c.time_s:.2f}"} |'
                 )
         return '\n'.join(lines) + '\n'
+
+
+def _diverged_in(phase: PhaseMetrics, diverged: bool, sample: int | None) -> str:
+    """`` (diverged)`` for a phase that reaches past the divergence (all, if unknown when)."""
+    if not diverged or (sample is not None and phase.stop_sample <= sample):
+        return ''
+    return ', diverged'
 
 
 def _f(value: float, digits: int = 4) -> str:
@@ -337,8 +435,13 @@ def compute_metrics(
     settle_factor: float = 2.0,
     convergence_tolerance: float = 0.1,
     settle_window_s: float = 1.0,
+    verdict: Verdict | None = None,
 ) -> Metrics:
     """Compute :class:`Metrics` for ``data`` (see the module docstring).
+
+    ``verdict`` is the run's verdict when known from elsewhere (the plant's status in the
+    bag, the scenario's expectation: ``flutter_analysis.report``); by default it is
+    :func:`sensor_verdict`.
 
     Raises
     ------
@@ -470,6 +573,7 @@ def compute_metrics(
             {'sample': e.sample, 't': e.sample * dt, 'kind': e.kind, 'detail': e.detail}
             for e in data.events
         ),
+        verdict=sensor_verdict(data) if verdict is None else verdict,
     )
 
 

@@ -1,7 +1,15 @@
-"""Per-run report: ``<run>/report/report.md`` (figures and metrics) and ``metrics.json``."""
+"""Per-run report: ``<run>/report/report.md`` (figures and metrics) and ``metrics.json``.
+
+The report's first line is the run's verdict (:class:`~flutter_analysis.metrics.Verdict`):
+the plant's own, from the divergence fields of its ``PlantStatus`` in the bag
+(:func:`plant_verdict`), or for bags without them the sensor rule of
+:func:`~flutter_analysis.metrics.sensor_verdict`; with the expectation of the scenario that
+ran (``expect`` in ``<run>/scenario.yaml``).
+"""
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import os
 import time
@@ -9,14 +17,27 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING
 
-from .bagdata import load_run
+import yaml
+from rosbags.highlevel import AnyReader, AnyReaderError
+from rosbags.rosbag2 import ReaderError
+from rosbags.serde import SerdeError
+
+from .bagdata import STATUS, load_run
+from .errors import AnalysisError
 from .figures import FigureFile, make_figures
-from .metrics import Metrics, compute_metrics
+from .metrics import Metrics, Verdict, compute_metrics, sensor_verdict
 
 if TYPE_CHECKING:
     from .bagdata import RunData
 
-__all__ = ['AnalysisResult', 'analyze', 'write_report']
+__all__ = [
+    'AnalysisResult',
+    'analyze',
+    'plant_verdict',
+    'run_verdict',
+    'scenario_expectation',
+    'write_report',
+]
 
 
 @dataclass(frozen=True)
@@ -46,7 +67,7 @@ def write_report(
     out.mkdir(parents=True, exist_ok=True)
     params = data.str_parameters_file
     lines = [
-        f'# Run report: {data.paths.name}',
+        f'# Run report: {data.paths.name}: {metrics.verdict.describe()}',
         '',
         f'Bag: `{data.paths.bag_dir.name}/`; STR parameters: '
         + (f'`params/{params.name}`' if params else 'node defaults (no params/str.yaml)'),
@@ -78,6 +99,57 @@ def write_report(
     return path
 
 
+def plant_verdict(bag_dir: Path) -> Verdict | None:
+    """The plant's verdict from the ``PlantStatus`` messages of a bag.
+
+    ``None`` when the bag cannot tell: no ``PlantStatus``, a bag older than its divergence
+    fields, or a plant without a structural limit (``structural_limit`` 0).
+
+    Raises
+    ------
+    AnalysisError
+        The bag cannot be read.
+    """
+    try:
+        with AnyReader([Path(bag_dir)]) as reader:
+            connections = [c for c in reader.connections if c.msgtype == STATUS]
+            statuses = [
+                reader.deserialize(raw, conn.msgtype)
+                for conn, _stamp, raw in reader.messages(connections=connections)
+            ]
+    except (AnyReaderError, ReaderError, SerdeError, OSError, ValueError, KeyError) as error:
+        raise AnalysisError(f'cannot read bag {bag_dir}: {error}') from error
+    limited = [s for s in statuses if getattr(s, 'structural_limit', 0.0) > 0.0]
+    if not limited:
+        return None
+    diverged = sorted(
+        (s for s in limited if s.diverged), key=lambda s: (s.divergence_sample, s.sample_index)
+    )
+    if not diverged:
+        return Verdict(diverged=False, source='plant')
+    first = diverged[0]
+    return Verdict(True, int(first.divergence_sample), float(first.divergence_time), 'plant')
+
+
+def scenario_expectation(run_dir: Path | None) -> str | None:
+    """``expect`` of the scenario in ``<run>/scenario.yaml`` (``None``: not stated)."""
+    path = None if run_dir is None else Path(run_dir) / 'scenario.yaml'
+    if path is None or not path.is_file():
+        return None
+    try:
+        doc = yaml.safe_load(path.read_text(encoding='utf-8'))
+    except (OSError, yaml.YAMLError):
+        return None
+    expect = doc.get('expect') if isinstance(doc, dict) else None
+    return str(expect) if expect is not None else None
+
+
+def run_verdict(data: RunData) -> Verdict:
+    """The plant's verdict (else the sensor rule), with the scenario's expectation."""
+    verdict = plant_verdict(data.paths.bag_dir) or sensor_verdict(data)
+    return dataclasses.replace(verdict, expect=scenario_expectation(data.paths.run_dir))
+
+
 def analyze(
     path: Path | str, *, figures: bool = True, out_dir: Path | None = None
 ) -> AnalysisResult:
@@ -85,7 +157,7 @@ def analyze(
     t0 = time.perf_counter()
     data = load_run(path)
     t1 = time.perf_counter()
-    metrics = compute_metrics(data)
+    metrics = compute_metrics(data, verdict=run_verdict(data))
     t2 = time.perf_counter()
     out = Path(out_dir) if out_dir is not None else data.paths.report_dir
     files = make_figures(data, out) if figures else []
