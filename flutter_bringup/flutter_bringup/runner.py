@@ -369,6 +369,12 @@ def main(argv: list[str] | None = None) -> int:
         help='override a node parameter (repeatable)',
     )
     parser.add_argument('--no-record', action='store_true', help='do not run the recorder')
+    parser.add_argument(
+        '--check',
+        action='store_true',
+        help='validate the scenario and the overrides, print the scenario as it would run, '
+        'and start nothing',
+    )
     args = parser.parse_args(argv)
     # SIGTERM (e.g. from a CI timeout) must stop the nodes too: the runner's finally does it.
     signal.signal(signal.SIGTERM, _raise_keyboard_interrupt)
@@ -379,6 +385,9 @@ def main(argv: list[str] | None = None) -> int:
         overrides['seed'] = args.seed
     try:
         scenario = load_scenario(find_scenario(args.scenario), overrides=overrides)
+        if args.check:
+            print(scenario.text, end='')
+            return 0
         result = run_scenario(scenario, output_root=args.output, record=not args.no_record)
     except ScenarioError as error:
         print(f'run_scenario: {error}', file=sys.stderr)

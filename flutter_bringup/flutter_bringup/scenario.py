@@ -1,8 +1,17 @@
-"""Scenario files: YAML with the run settings and the parameters of every node."""
+"""Scenario files: YAML with the run settings and the parameters of every node.
+
+A scenario is validated whole before anything starts: its keys (a misspelt key is an error,
+not a setting silently ignored), the run settings' types, and every node parameter against
+what that node declares (:mod:`flutter_bringup.declared`: name, type, range, and the node's
+own start-up checks). Overrides (``--set node.param=value``, ``--duration``, ``--seed``) are
+applied first and validated the same way. :attr:`Scenario.text` is the scenario as it runs,
+overrides included: the runner writes it to the run folder and the recorder into the bag.
+"""
 
 from __future__ import annotations
 
 import contextlib
+import math
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -10,7 +19,43 @@ from typing import Any
 import yaml
 from ament_index_python.packages import PackageNotFoundError, get_package_share_directory
 
-__all__ = ['NodeSpec', 'Scenario', 'ScenarioError', 'find_scenario', 'load_scenario']
+from flutter_bringup.declared import ParameterCheckError, check_parameters
+from flutter_node_common.readers import EXPECTED_READERS
+
+__all__ = [
+    'EXPECTATIONS',
+    'RUNNER_SET',
+    'NodeSpec',
+    'Scenario',
+    'ScenarioError',
+    'find_scenario',
+    'load_scenario',
+]
+
+#: What a scenario's ``expect`` may say about the run's outcome (the first is the default).
+EXPECTATIONS = ('stable', 'diverged')
+_DEFAULTS: dict[str, Any] = {
+    'name': None,  # the file name without .yaml
+    'description': '',
+    'duration': 30.0,
+    'lockstep': True,
+    'seed': 0,
+    'namespace': '/flutter',
+    'expect': EXPECTATIONS[0],
+}
+_TOP_LEVEL = (*_DEFAULTS, 'nodes')
+_NODE_KEYS = ('package', 'executable', 'realtime_priority', 'parameters')
+_ANY_NODE = '*'
+#: Node parameters the runner sets itself, by node (``*``: every node), with the setting to
+#: use instead. A scenario that sets one is refused: its value would not be the one that ran.
+RUNNER_SET: dict[tuple[str, str], str] = {
+    ('plant', 'lockstep'): 'the run setting "lockstep"',
+    ('plant', 'duration'): 'the run setting "duration" (--duration)',
+    ('plant', 'seed'): 'the run setting "seed" (--seed)',
+    (_ANY_NODE, 'use_sim_time'): 'the run setting "lockstep" (lockstep runs use sim time)',
+    (_ANY_NODE, EXPECTED_READERS): 'the graph table (flutter_bringup.wiring)',
+    ('recorder', 'bag_path'): 'the run folder (<run>/bag)',
+}
 
 
 class ScenarioError(ValueError):
@@ -40,7 +85,11 @@ class Scenario:
     seed: int
     namespace: str
     nodes: tuple[NodeSpec, ...]
-    text: str  # the file as written, recorded with the bag
+    #: The scenario as it runs (the file with the overrides applied, every run setting
+    #: stated), recorded in the run folder and the bag.
+    text: str
+    #: The outcome the scenario is for: ``stable``, or ``diverged`` (the open loop).
+    expect: str = EXPECTATIONS[0]
 
     def node(self, name: str) -> NodeSpec | None:
         """The node called ``name``, if the scenario has it."""
@@ -75,55 +124,154 @@ def _realtime_priority(path: Path, name: str, value: Any) -> int | None:
     return value
 
 
-def load_scenario(path: Path, *, overrides: dict[str, Any] | None = None) -> Scenario:
-    """Parse and validate a scenario file; ``overrides`` maps 'node.param' or 'key' to values."""
-    text = path.read_text()
+def _unknown(where: str, keys: Any, known: tuple[str, ...]) -> None:
+    extra = [str(k) for k in keys if k not in known]
+    if extra:
+        raise ScenarioError(
+            f'{where}: unknown key{"s" if len(extra) > 1 else ""} {", ".join(map(repr, extra))} '
+            f'(known: {", ".join(known)})'
+        )
+
+
+def _apply_overrides(path: Path, raw: dict[str, Any], overrides: dict[str, Any]) -> None:
+    for key, value in overrides.items():
+        node_name, _, param = key.partition('.')
+        if param:
+            node = raw['nodes'].get(node_name)
+            if not isinstance(node, dict):
+                raise ScenarioError(f'override {key}: no node {node_name!r} in {path.name}')
+            if node.get('parameters') is None:
+                node['parameters'] = {}
+            if not isinstance(node['parameters'], dict):
+                raise ScenarioError(f'{path}: parameters of {node_name!r} must be a mapping')
+            node['parameters'][param] = value
+        elif key in _DEFAULTS:
+            raw[key] = value
+        else:
+            raise ScenarioError(
+                f'override {key}: not a run setting (one of {", ".join(_DEFAULTS)}) '
+                'nor node.parameter'
+            )
+
+
+def _run_settings(path: Path, raw: dict[str, Any]) -> dict[str, Any]:
+    """The run settings with their defaults, each checked."""
+    settings = {key: raw.get(key, default) for key, default in _DEFAULTS.items()}
+    if settings['name'] is None:
+        settings['name'] = path.stem
+    for key in ('name', 'description', 'namespace'):
+        if not isinstance(settings[key], str):
+            raise ScenarioError(f'{path}: {key} must be a string, got {settings[key]!r}')
+    duration, seed = settings['duration'], settings['seed']
+    if isinstance(duration, bool) or not isinstance(duration, (int, float)):
+        raise ScenarioError(f'{path}: duration must be a number of seconds, got {duration!r}')
+    if not (math.isfinite(duration) and duration > 0.0):
+        raise ScenarioError(f'{path}: duration must be positive, got {duration}')
+    settings['duration'] = float(duration)
+    if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
+        raise ScenarioError(f'{path}: seed must be a non-negative integer, got {seed!r}')
+    if not isinstance(settings['lockstep'], bool):
+        raise ScenarioError(f'{path}: lockstep must be true or false, got {settings["lockstep"]!r}')
+    if not settings['namespace'].startswith('/'):
+        raise ScenarioError(f'{path}: namespace must start with "/", got {settings["namespace"]!r}')
+    if settings['expect'] not in EXPECTATIONS:
+        raise ScenarioError(
+            f'{path}: expect must be one of {", ".join(EXPECTATIONS)}, got {settings["expect"]!r}'
+        )
+    return settings
+
+
+def _node(
+    path: Path, name: str, spec: Any, settings: dict[str, Any], overridden: set[str]
+) -> NodeSpec:
+    """The node ``name`` of the scenario, checked; ``overridden``: the 'node.param' overrides."""
+    if not isinstance(spec, dict) or 'package' not in spec or 'executable' not in spec:
+        raise ScenarioError(f'{path}: node {name!r} needs "package" and "executable"')
+    _unknown(f'{path}: node {name!r}', spec, _NODE_KEYS)
+    parameters = spec.get('parameters') or {}
+    if not isinstance(parameters, dict):
+        raise ScenarioError(f'{path}: parameters of {name!r} must be a mapping')
+
+    def where(param: str | None) -> str:
+        key = f'{name}.{param}'
+        return f'override {key}' if key in overridden else f'{path.name}: node {name!r}'
+
+    for param in parameters:
+        instead = RUNNER_SET.get((name, param)) or RUNNER_SET.get((_ANY_NODE, param))
+        if instead is not None:
+            raise ScenarioError(
+                f'{where(param)}: {name}.{param} is set by the runner from {instead}; '
+                'a scenario cannot set it'
+            )
+    # The plant also gets the run settings: they are checked against its declarations too.
+    run_wide = (
+        {key: settings[key] for key in ('lockstep', 'duration', 'seed')} if name == 'plant' else {}
+    )
     try:
-        raw = yaml.safe_load(text)
+        checked = check_parameters(
+            str(spec['package']), str(spec['executable']), {**parameters, **run_wide}
+        )
+    except ParameterCheckError as error:
+        raise ScenarioError(f'{where(error.parameter)}: {error}') from error
+    return NodeSpec(
+        name=name,
+        package=str(spec['package']),
+        executable=str(spec['executable']),
+        parameters={key: checked[key] for key in parameters},
+        realtime_priority=_realtime_priority(path, name, spec.get('realtime_priority')),
+    )
+
+
+def _as_run(
+    path: Path, settings: dict[str, Any], nodes: list[NodeSpec], overrides: dict[str, Any]
+) -> str:
+    """The YAML of the scenario as it runs, headed by where it came from."""
+    doc: dict[str, Any] = dict(settings)
+    doc['nodes'] = {}
+    for node in nodes:
+        entry: dict[str, Any] = {'package': node.package, 'executable': node.executable}
+        if node.realtime_priority is not None:
+            entry['realtime_priority'] = node.realtime_priority
+        entry['parameters'] = dict(node.parameters)
+        doc['nodes'][node.name] = entry
+    changes = ', '.join(f'{key}={value!r}' for key, value in overrides.items()) or 'none'
+    header = f'# Scenario as run: {path.name}; overrides: {changes}\n'
+    return header + yaml.safe_dump(doc, sort_keys=False, width=1000)
+
+
+def load_scenario(path: Path, *, overrides: dict[str, Any] | None = None) -> Scenario:
+    """Parse and validate a scenario file; ``overrides`` maps 'node.param' or 'key' to values.
+
+    Raises
+    ------
+    ScenarioError
+        The file, a key, a run setting or a node parameter is invalid; the message says which
+        and why.
+    """
+    try:
+        raw = yaml.safe_load(path.read_text())
     except yaml.YAMLError as error:
         raise ScenarioError(f'{path}: not valid YAML: {error}') from error
     if not isinstance(raw, dict) or not isinstance(raw.get('nodes'), dict):
         raise ScenarioError(f'{path}: needs a mapping with a "nodes" mapping')
-    for key, value in (overrides or {}).items():
-        node_name, _, param = key.partition('.')
-        if param:
-            if node_name not in raw['nodes']:
-                raise ScenarioError(f'override {key}: no node {node_name!r} in {path}')
-            raw['nodes'][node_name].setdefault('parameters', {})[param] = value
-        else:
-            raw[key] = value
-    nodes = []
-    for name, spec in raw['nodes'].items():
-        if not isinstance(spec, dict) or 'package' not in spec or 'executable' not in spec:
-            raise ScenarioError(f'{path}: node {name!r} needs "package" and "executable"')
-        parameters = spec.get('parameters') or {}
-        if not isinstance(parameters, dict):
-            raise ScenarioError(f'{path}: parameters of {name!r} must be a mapping')
-        nodes.append(
-            NodeSpec(
-                name=name,
-                package=spec['package'],
-                executable=spec['executable'],
-                parameters=dict(parameters),
-                realtime_priority=_realtime_priority(path, name, spec.get('realtime_priority')),
-            )
-        )
-    try:
-        duration = float(raw.get('duration', 30.0))
-        seed = int(raw.get('seed', 0))
-    except (TypeError, ValueError) as error:
-        raise ScenarioError(f'{path}: duration and seed must be numbers: {error}') from error
-    if duration <= 0.0:
-        raise ScenarioError(f'{path}: duration must be positive, got {duration}')
+    _unknown(str(path), raw, _TOP_LEVEL)
+    overrides = dict(overrides or {})
+    _apply_overrides(path, raw, overrides)
+    settings = _run_settings(path, raw)
+    overridden = {key for key in overrides if '.' in key}
+    nodes = [
+        _node(path, str(name), spec, settings, overridden) for name, spec in raw['nodes'].items()
+    ]
     if not any(n.name == 'plant' for n in nodes):
         raise ScenarioError(f'{path}: the graph needs a node called "plant"')
     return Scenario(
-        name=str(raw.get('name', path.stem)),
-        description=str(raw.get('description', '')),
-        duration=duration,
-        lockstep=bool(raw.get('lockstep', True)),
-        seed=seed,
-        namespace=str(raw.get('namespace', '/flutter')),
+        name=settings['name'],
+        description=settings['description'],
+        duration=settings['duration'],
+        lockstep=settings['lockstep'],
+        seed=settings['seed'],
+        namespace=settings['namespace'],
         nodes=tuple(nodes),
-        text=text,
+        text=_as_run(path, settings, nodes, overrides),
+        expect=settings['expect'],
     )
