@@ -88,11 +88,17 @@ def _run(
         scenario = load_scenario(find_scenario(name), overrides=overrides)
         result = run_scenario(scenario, output_root=root, record=True, env=env, echo=False)
         failures = '; '.join(f.splitlines()[0] for f in result.failures)
-        status = 'ok' if result.ok else f'FAILED: {failures}'
+        status = (
+            'ok'
+            if result.exit_status == 0
+            else f'FAILED: {failures}'
+            if failures
+            else f'FAILED: {result.verdict.describe()}'
+        )
         missing = _incomplete(result.run_dir) if result.ok else ''
         print(
             f'[campaign] configuration {configuration} {name}: {scenario.duration:g} s simulated '
-            f'in {result.wall_time:.1f} s wall, {status}'
+            f'in {result.wall_time:.1f} s wall, {result.verdict.describe()}, {status}'
             + (f'; bag lacks {missing}, run again' if missing else ''),
             flush=True,
         )

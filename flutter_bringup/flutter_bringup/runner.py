@@ -3,13 +3,22 @@
 The project's stand-in for ``ros2 launch`` (not installable here). Each node is found the way
 ``ros2 run`` finds it (ament index prefix, then ``lib/<package>/<executable>``) and started in
 its own process with a generated parameters file. The run ends when the plant has simulated
-the scenario's duration; the other nodes then get SIGINT (the recorder last, so that it keeps
-everything). The exit status is non-zero if any node failed.
+the scenario's duration, or has stopped because the wing crossed its structural limit (exit
+status ``EXIT_DIVERGED``: a verdict, not a crash); the other nodes then get SIGINT (the
+recorder last, so that it keeps everything).
+
+The run's verdict is ``stable`` or ``diverged at t = ... s (sample ...)`` (the time and sample
+from the plant's ``PlantStatus`` in the bag). Exit status (:func:`exit_status`): 0 when every
+node ran and the verdict is what the scenario expects (``expect``, default ``stable``);
+``EXIT_NODE_FAILED`` if a node failed; ``EXIT_UNEXPECTED_DIVERGENCE`` for a divergence the
+scenario does not expect; ``EXIT_NO_DIVERGENCE`` for a run meant to diverge that stayed
+stable; ``EXIT_BAD_SCENARIO`` for a scenario refused before anything started.
 """
 
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import datetime as dt
 import os
 import signal
@@ -23,6 +32,8 @@ from typing import IO, TYPE_CHECKING, Any
 import yaml
 from ament_index_python.packages import PackageNotFoundError, get_package_prefix
 
+from flutter_analysis.errors import AnalysisError
+from flutter_analysis.metrics import Verdict
 from flutter_bringup.scenario import (
     NodeSpec,
     Scenario,
@@ -33,15 +44,34 @@ from flutter_bringup.scenario import (
 from flutter_bringup.wiring import expected_readers
 from flutter_node_common.graph import MODAL_SENSOR
 from flutter_node_common.readers import EXPECTED_READERS, format_expected_readers
+from flutter_node_common.runtime import EXIT_DIVERGED
 from flutter_node_common.scheduling import REALTIME_PRIORITY_ENV
 
 if TYPE_CHECKING:
     from collections.abc import Callable, Mapping
 
-__all__ = ['NodeProcess', 'RunResult', 'last_run_dir', 'main', 'run_scenario']
+__all__ = [
+    'EXIT_BAD_SCENARIO',
+    'EXIT_NODE_FAILED',
+    'EXIT_NO_DIVERGENCE',
+    'EXIT_UNEXPECTED_DIVERGENCE',
+    'NodeProcess',
+    'RunResult',
+    'exit_status',
+    'last_run_dir',
+    'main',
+    'run_scenario',
+    'run_verdict',
+]
 
 SHUTDOWN_ORDER = ('supervisor', 'str')  # then any other node, then the recorder
 STOP_TIMEOUT_S = 15.0
+EXIT_NODE_FAILED = 1
+EXIT_BAD_SCENARIO = 2
+#: The run diverged and the scenario does not expect it: the plant's own code, passed on.
+EXIT_UNEXPECTED_DIVERGENCE = EXIT_DIVERGED
+EXIT_NO_DIVERGENCE = 4
+EXIT_INTERRUPTED = 130
 _last_run_dir: list[Path] = []
 
 
@@ -74,11 +104,47 @@ class RunResult:
     exit_codes: dict[str, int]
     failures: tuple[str, ...]
     wall_time: float
+    verdict: Verdict
 
     @property
     def ok(self) -> bool:
-        """True when every node ran and stopped cleanly."""
+        """True when every node ran and stopped cleanly (a divergence is a clean stop)."""
         return not self.failures
+
+    @property
+    def exit_status(self) -> int:
+        """The runner's exit status for this run (:func:`exit_status`)."""
+        return exit_status(self.failures, self.verdict)
+
+
+def exit_status(failures: tuple[str, ...] | list[str], verdict: Verdict) -> int:
+    """0, or why the run is not what its scenario asks for (a failed node comes first)."""
+    if failures:
+        return EXIT_NODE_FAILED
+    if not verdict.as_expected:
+        return EXIT_UNEXPECTED_DIVERGENCE if verdict.diverged else EXIT_NO_DIVERGENCE
+    return 0
+
+
+def run_verdict(scenario: Scenario, plant_exit: int | None, bag_path: Path | None) -> Verdict:
+    """The verdict of a finished run: the plant's exit status, dated by its status in the bag.
+
+    A plant that crossed its structural limit exits with ``EXIT_DIVERGED``; its last
+    ``PlantStatus`` in the bag gives the sample and time. Without a readable bag the time
+    is unknown.
+    """
+    from flutter_analysis.report import plant_verdict  # noqa: PLC0415 (matplotlib: only here)
+
+    recorded = None
+    if bag_path is not None and bag_path.is_dir():
+        try:
+            recorded = plant_verdict(bag_path)
+        except AnalysisError:
+            recorded = None
+    diverged = plant_exit == EXIT_DIVERGED or bool(recorded and recorded.diverged)
+    if recorded is not None and recorded.diverged:
+        return dataclasses.replace(recorded, expect=scenario.expect)
+    return Verdict(diverged=diverged, source='plant', expect=scenario.expect)
 
 
 def executable_path(package: str, executable: str) -> Path:
@@ -224,7 +290,9 @@ def _stop(node: NodeProcess, failures: list[str], *, signalled: bool = False) ->
                 f'\n{node.tail(60)}'
             )
     code = node.process.returncode
-    if code != 0 and not any(f.startswith(f'{node.spec.name}:') for f in failures):
+    if node.spec.name == 'plant' and code == EXIT_DIVERGED:
+        pass  # the wing crossed its structural limit: the run's verdict, not a crash
+    elif code != 0 and not any(f.startswith(f'{node.spec.name}:') for f in failures):
         failures.append(f'{node.spec.name}: exit code {code}\n{node.tail()}')
     node.log_file.close()
     return code
@@ -323,15 +391,22 @@ def run_scenario(
         exit_codes=exit_codes,
         failures=tuple(failures),
         wall_time=time.monotonic() - started,
+        verdict=run_verdict(scenario, exit_codes.get('plant'), bag_path),
     )
     if echo:
         for name, code in exit_codes.items():
-            print(f'[runner] {name}: exit code {code}', flush=True)
+            note = ' (diverged)' if name == 'plant' and code == EXIT_DIVERGED else ''
+            print(f'[runner] {name}: exit code {code}{note}', flush=True)
         for failure in result.failures:
             print(f'[runner] FAILED {failure}', file=sys.stderr, flush=True)
         print(
             f'[runner] {scenario.name}: {scenario.duration:g} s simulated in '
             f'{result.wall_time:.1f} s wall; run folder {run_dir}',
+            flush=True,
+        )
+        print(
+            f'[runner] verdict: {result.verdict.describe()}',
+            file=sys.stdout if result.verdict.as_expected else sys.stderr,
             flush=True,
         )
     return result
@@ -391,11 +466,11 @@ def main(argv: list[str] | None = None) -> int:
         result = run_scenario(scenario, output_root=args.output, record=not args.no_record)
     except ScenarioError as error:
         print(f'run_scenario: {error}', file=sys.stderr)
-        return 2
+        return EXIT_BAD_SCENARIO
     except KeyboardInterrupt:
         print('run_scenario: interrupted; nodes stopped', file=sys.stderr)
-        return 130
-    return 0 if result.ok else 1
+        return EXIT_INTERRUPTED
+    return result.exit_status
 
 
 if __name__ == '__main__':
