@@ -3,10 +3,14 @@
 The regulator is built from the recorded STR parameters (``params/str.yaml`` over the node
 defaults), optionally overridden (``--set lambda_prime=0.3``). The recorded mode of each
 answered sample is set before that sample (so mode switches happen where they did), the
-stores-release beta schedule starts before the first sample the STR processed after the
-release (``StrState.samples_since_release == 1``), and samples the STR dropped (non-finite)
-are dropped the same way. Without overrides the commands and estimates must match the
-recording to ``tolerance`` (relative to ``max(1, |recorded|)``).
+stores-release beta schedule starts before the sample where the recorded
+``StrState.samples_since_release`` restarts (``bagdata.release_restarts``), and samples the
+STR dropped (non-finite) are dropped the same way. The STR node starts the schedule before
+the step of that sample in both of its cases, and publishes there ``p = 0`` when the release
+was applied at its effective sample (``StoresReleaseEvent.sample_index``, the lockstep case)
+or ``p = 1`` when the event came late and was applied between two samples. Without
+overrides the commands and estimates must match the recording to ``tolerance`` (relative to
+``max(1, |recorded|)``).
 """
 
 from __future__ import annotations
