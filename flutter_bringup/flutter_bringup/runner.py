@@ -127,24 +127,26 @@ def exit_status(failures: tuple[str, ...] | list[str], verdict: Verdict) -> int:
 
 
 def run_verdict(scenario: Scenario, plant_exit: int | None, bag_path: Path | None) -> Verdict:
-    """The verdict of a finished run: the plant's exit status, dated by its status in the bag.
+    """The verdict of a finished run, as ``analyze`` gives it, with the plant's exit status.
 
-    A plant that crossed its structural limit exits with ``EXIT_DIVERGED``; its last
-    ``PlantStatus`` in the bag gives the sample and time. Without a readable bag the time
-    is unknown.
+    A plant that crossed its structural limit exits with ``EXIT_DIVERGED``, and its
+    ``PlantStatus`` in the bag says when. A plant without a limit says nothing: the recorded
+    sensor stream then decides (``flutter_analysis.metrics.sensor_verdict``). Without a
+    readable bag only the exit status is known.
     """
-    from flutter_analysis.report import plant_verdict  # noqa: PLC0415 (matplotlib: only here)
+    from flutter_analysis.bagdata import load_run  # noqa: PLC0415 (matplotlib: only here)
+    from flutter_analysis.metrics import sensor_verdict  # noqa: PLC0415
+    from flutter_analysis.report import plant_verdict  # noqa: PLC0415
 
     recorded = None
     if bag_path is not None and bag_path.is_dir():
         try:
-            recorded = plant_verdict(bag_path)
+            recorded = plant_verdict(bag_path) or sensor_verdict(load_run(bag_path))
         except AnalysisError:
             recorded = None
-    diverged = plant_exit == EXIT_DIVERGED or bool(recorded and recorded.diverged)
     if recorded is not None and recorded.diverged:
         return dataclasses.replace(recorded, expect=scenario.expect)
-    return Verdict(diverged=diverged, source='plant', expect=scenario.expect)
+    return Verdict(diverged=plant_exit == EXIT_DIVERGED, source='plant', expect=scenario.expect)
 
 
 def executable_path(package: str, executable: str) -> Path:

@@ -10,6 +10,7 @@ import pytest
 
 from flutter_analysis.errors import AnalysisError
 from flutter_analysis.metrics import Verdict
+from flutter_analysis.synth import simulate, write_run
 from flutter_bringup import runner
 from flutter_bringup.runner import (
     EXIT_NO_DIVERGENCE,
@@ -20,6 +21,7 @@ from flutter_bringup.runner import (
     run_verdict,
 )
 from flutter_bringup.scenario import NodeSpec, Scenario
+from flutter_core.selftuner import ControllerMode
 from flutter_node_common.runtime import EXIT_DIVERGED
 
 _STABLE = Verdict(diverged=False, expect='stable')
@@ -153,6 +155,18 @@ def test_the_recorded_plant_status_dates_the_divergence(
     monkeypatch.setattr(report, 'plant_verdict', _unreadable)
     assert run_verdict(scenario, EXIT_DIVERGED, bag) == Verdict(True, None, None, 'plant', 'stable')
     assert not run_verdict(scenario, 0, None).diverged
+
+
+def test_without_a_structural_limit_the_recorded_sensor_decides(tmp_path: Path) -> None:
+    """The plant says nothing (no limit, exit 0): |y| > 10 g in the bag, as analyze finds."""
+    open_loop = simulate(steps=600, seed=7, initial_mode=ControllerMode.OPEN_LOOP)
+    run = write_run(tmp_path / 'run', open_loop)
+    scenario = Scenario('s', '', 6.0, True, 0, '/flutter', (), '', expect='diverged')
+    verdict = run_verdict(scenario, 0, run / 'bag')
+    assert verdict == Verdict(True, 328, pytest.approx(3.28), 'sensor', expect='diverged')
+    assert exit_status((), verdict) == 0
+    stable = write_run(tmp_path / 'stable', simulate(steps=300, seed=7))
+    assert exit_status((), run_verdict(scenario, 0, stable / 'bag')) == EXIT_NO_DIVERGENCE
 
 
 def _unreadable(path: Path) -> Verdict:
