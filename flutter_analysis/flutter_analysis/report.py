@@ -26,6 +26,7 @@ from .bagdata import STATUS, load_run
 from .errors import AnalysisError
 from .figures import FigureFile, make_figures
 from .metrics import Metrics, Verdict, compute_metrics, sensor_verdict
+from .runfolder import locate_run
 
 if TYPE_CHECKING:
     from .bagdata import RunData
@@ -144,10 +145,22 @@ def scenario_expectation(run_dir: Path | None) -> str | None:
     return str(expect) if expect is not None else None
 
 
-def run_verdict(data: RunData) -> Verdict:
-    """The plant's verdict (else the sensor rule), with the scenario's expectation."""
-    verdict = plant_verdict(data.paths.bag_dir) or sensor_verdict(data)
-    return dataclasses.replace(verdict, expect=scenario_expectation(data.paths.run_dir))
+def run_verdict(run: RunData | Path) -> Verdict:
+    """The plant's verdict (else the sensor rule), with the scenario's expectation.
+
+    ``run`` is a loaded run, or a run or bag folder: that is loaded only when the plant's
+    status does not give the verdict.
+
+    Raises
+    ------
+    AnalysisError
+        The run cannot be read.
+    """
+    paths = locate_run(run) if isinstance(run, (str, Path)) else run.paths
+    verdict = plant_verdict(paths.bag_dir)
+    if verdict is None:
+        verdict = sensor_verdict(load_run(run) if isinstance(run, (str, Path)) else run)
+    return dataclasses.replace(verdict, expect=scenario_expectation(paths.run_dir))
 
 
 def analyze(

@@ -127,26 +127,26 @@ def exit_status(failures: tuple[str, ...] | list[str], verdict: Verdict) -> int:
 
 
 def run_verdict(scenario: Scenario, plant_exit: int | None, bag_path: Path | None) -> Verdict:
-    """The verdict of a finished run, as ``analyze`` gives it, with the plant's exit status.
+    """The verdict of a finished run: what ``analyze`` finds in the bag, and the plant's exit.
 
     A plant that crossed its structural limit exits with ``EXIT_DIVERGED``, and its
-    ``PlantStatus`` in the bag says when. A plant without a limit says nothing: the recorded
-    sensor stream then decides (``flutter_analysis.metrics.sensor_verdict``). Without a
-    readable bag only the exit status is known.
+    ``PlantStatus`` in the bag says when; a plant without a limit leaves it to the recorded
+    sensor stream (``flutter_analysis.report.run_verdict``). Without a readable bag only the
+    exit status is known.
     """
-    from flutter_analysis.bagdata import load_run  # noqa: PLC0415 (matplotlib: only here)
-    from flutter_analysis.metrics import sensor_verdict  # noqa: PLC0415
-    from flutter_analysis.report import plant_verdict  # noqa: PLC0415
+    from flutter_analysis.report import run_verdict as recorded_verdict  # noqa: PLC0415
 
-    recorded = None
+    verdict = None
     if bag_path is not None and bag_path.is_dir():
         try:
-            recorded = plant_verdict(bag_path) or sensor_verdict(load_run(bag_path))
+            verdict = recorded_verdict(bag_path)
         except AnalysisError:
-            recorded = None
-    if recorded is not None and recorded.diverged:
-        return dataclasses.replace(recorded, expect=scenario.expect)
-    return Verdict(diverged=plant_exit == EXIT_DIVERGED, source='plant', expect=scenario.expect)
+            verdict = None
+    if plant_exit == EXIT_DIVERGED and not (verdict is not None and verdict.diverged):
+        verdict = Verdict(diverged=True, source='plant')  # when: not in the bag
+    if verdict is None:
+        verdict = Verdict(diverged=False, source='plant')
+    return dataclasses.replace(verdict, expect=scenario.expect)
 
 
 def executable_path(package: str, executable: str) -> Path:

@@ -143,8 +143,7 @@ def test_the_recorded_plant_status_dates_the_divergence(
     """
     from flutter_analysis import report  # noqa: PLC0415
 
-    bag = tmp_path / 'bag'
-    bag.mkdir()
+    bag = write_run(tmp_path / 'run', simulate(steps=100, seed=7)) / 'bag'
     scenario = Scenario('s', '', 3.0, True, 0, '/flutter', (), '', expect='stable')
     monkeypatch.setattr(report, 'plant_verdict', lambda path: Verdict(True, 123, 1.23, 'plant'))
     verdict = run_verdict(scenario, EXIT_DIVERGED, bag)
