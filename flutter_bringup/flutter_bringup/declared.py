@@ -29,7 +29,7 @@ from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
 
 from rcl_interfaces.msg import ParameterDescriptor
-from rclpy.exceptions import ParameterUninitializedException
+from rclpy.exceptions import ParameterNotDeclaredException, ParameterUninitializedException
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 
@@ -49,7 +49,9 @@ __all__ = [
 #: description service), before the node's constructor runs.
 _RCLPY_DECLARED = (('use_sim_time', False), ('start_type_description_service', True))
 #: The parameter API the stand-in implements; the rest of the node API ends the probe.
-_PROBED_API = frozenset({'declare_parameter', 'get_parameter', 'has_parameter'})
+_PROBED_API = frozenset(
+    {'declare_parameter', 'declare_parameters', 'get_parameter', 'has_parameter'}
+)
 _NODE_API = frozenset(name for name in dir(Node) if not name.startswith('__')) - _PROBED_API
 _ARRAY_OF = {
     Parameter.Type.BOOL_ARRAY: Parameter.Type.BOOL,
@@ -139,8 +141,24 @@ class _StandIn(Node):
         self._probe_current[name] = current
         return Parameter(name, kind, current) if current is not None else Parameter(name)
 
+    def declare_parameters(
+        self,
+        namespace: str,
+        parameters: list[tuple[Any, ...]],
+        ignore_override: bool = False,
+    ) -> list[Parameter]:
+        """Several declarations at once, named ``namespace.name`` as rclpy names them."""
+        return [
+            self.declare_parameter(
+                f'{namespace}.{name}' if namespace else name, *rest, ignore_override=ignore_override
+            )
+            for name, *rest in parameters
+        ]
+
     def get_parameter(self, name: str) -> Parameter:
         """The declared parameter's value; rclpy's exception if it has none."""
+        if name not in self._probe_declared:
+            raise ParameterNotDeclaredException(name)
         declared = self._probe_declared[name]
         current = self._probe_current[name]
         if current is None:

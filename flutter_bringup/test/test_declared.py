@@ -28,6 +28,7 @@ class _Toy(Node):
         super().__init__('toy')
         self.gain = declare(self, 'gain', 1.0, 'a gain [-]', value_range=float_range(0.0, 2.0))
         self.declare_parameter('names', Parameter.Type.STRING_ARRAY)
+        self.declare_parameters('limits', [('low', 0), ('high', 5)])
         SEEN.append(self.get_parameter('gain').value)
         if self.gain > 1.5:
             raise ValueError('gain above 1.5 is refused by the node itself')
@@ -40,7 +41,7 @@ def test_the_declarations_before_the_first_ros_call_are_read_and_nothing_after()
     SEEN.clear()
     declared = declarations_of(_Toy)
     assert not rclpy.ok()  # nothing was initialised
-    assert {'gain', 'names', 'use_sim_time'} <= set(declared)
+    assert {'gain', 'names', 'limits.low', 'limits.high', 'use_sim_time'} <= set(declared)
     assert 'late' not in declared and 'past the publisher' not in SEEN
     gain = declared['gain']
     assert (gain.type, gain.default, gain.describe_type()) == (Parameter.Type.DOUBLE, 1.0, 'double')
