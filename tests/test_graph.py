@@ -16,11 +16,13 @@ import pytest
 from graph_harness import GraphRun, run_graph
 from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
 from rcl_interfaces.srv import SetParameters
+from ros_isolation import isolated_env, next_domain_id
 
 from flutter_bringup.scenario import find_scenario, load_scenario
 from flutter_bringup.wiring import GRAPH_READERS, readers_of
 from flutter_core.selftuner import StrConfig
 from flutter_msgs.msg import AileronCommand, StoresReleaseEvent, SupervisorEvent
+from flutter_node_common.runtime import EXIT_DIVERGED
 
 if TYPE_CHECKING:
     from pathlib import Path
@@ -62,11 +64,18 @@ def _assert_stable(run: GraphRun, what: str) -> None:
 
 
 def _assert_diverges(run: GraphRun, reference: GraphRun) -> None:
+    """The open loop grows until the plant's structural limit ends the run, as diverged."""
     y, y_ref = _y(run), _y(reference)
-    assert _rms(y[-300:]) > 10.0 * _rms(y_ref[-300:]), (
-        f'open loop rms y {_rms(y[-300:]):.4g} vs closed loop {_rms(y_ref[-300:]):.4g}'
+    verdict = run.result.verdict
+    assert verdict.diverged and verdict.source == 'plant', verdict
+    assert run.result.exit_codes['plant'] == EXIT_DIVERGED
+    assert abs(y[-1]) > 10.0 and np.all(np.abs(y[:-1]) <= 10.0), 'not stopped at the limit'
+    diverged = [st for st in run.of('plant_status') if st.diverged]
+    assert diverged and diverged[0].divergence_sample == len(y) - 1, 'PlantStatus.diverged'
+    assert _rms(y[-100:]) > 10.0 * _rms(y_ref[-300:]), (
+        f'open loop rms y {_rms(y[-100:]):.4g} vs closed loop {_rms(y_ref[-300:]):.4g}'
     )
-    assert _rms(y[-300:]) > 5.0 * _rms(y[100:400]), 'open-loop output did not grow'
+    assert not reference.result.verdict.diverged
 
 
 PAPER_CASES = {
@@ -89,10 +98,12 @@ def test_paper_case_open_loop_diverges_and_controllers_hold(
     scenario, base = PAPER_CASES[case]
     runs = {}
     for controller, overrides in CONTROLLERS.items():
+        # A domain of its own for each run: nothing of one run can reach the next.
+        domain = next_domain_id()
         runs[controller] = run_graph(
             scenario,
-            domain_id=ros_domain,
-            env=ros_env,
+            domain_id=domain,
+            env=isolated_env(domain),
             output_root=tmp_path,
             overrides={'duration': 20.0, 'seed': 11, **base, **overrides},
         )

@@ -42,6 +42,7 @@ from flutter_bringup.scenario import (
     load_scenario,
 )
 from flutter_bringup.wiring import expected_readers
+from flutter_core.str_parameters import PUBLISHED_SAMPLE_RATE
 from flutter_node_common.graph import MODAL_SENSOR
 from flutter_node_common.readers import EXPECTED_READERS, format_expected_readers
 from flutter_node_common.runtime import EXIT_DIVERGED
@@ -203,6 +204,12 @@ def node_parameters(
         parameters.setdefault('wait_for_subscribers', readers.pop(MODAL_SENSOR.name))
     else:
         parameters['use_sim_time'] = scenario.lockstep
+    if spec.name == 'str':
+        # The design model belongs to one sample time: the STR's is the plant's.
+        # (The plant's default rate is the published model's, as the STR's is.)
+        plant = next((n for n in scenario.nodes if n.name == 'plant'), None)
+        rate = plant.parameters.get('sample_rate') if plant is not None else None
+        parameters['sample_rate'] = float(PUBLISHED_SAMPLE_RATE if rate is None else rate)
     if readers:
         parameters.setdefault(EXPECTED_READERS, format_expected_readers(readers))
     if spec.name == 'recorder' and bag_path is not None:

@@ -55,6 +55,7 @@ RUNNER_SET: dict[tuple[str, str], str] = {
     (_ANY_NODE, 'use_sim_time'): 'the run setting "lockstep" (lockstep runs use sim time)',
     (_ANY_NODE, EXPECTED_READERS): 'the graph table (flutter_bringup.wiring)',
     ('recorder', 'bag_path'): 'the run folder (<run>/bag)',
+    ('str', 'sample_rate'): 'plant.sample_rate (the STR runs at the plant\'s rate)',
 }
 
 
