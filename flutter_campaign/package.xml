@@ -8,6 +8,10 @@
   <license>Apache-2.0</license>
 
   <exec_depend>flutter_core</exec_depend>
+  <!-- SITL confirmation only (flutter_campaign.sitl, imported lazily): the batch path needs
+       neither rclpy nor these. -->
+  <exec_depend>flutter_bringup</exec_depend>
+  <exec_depend>flutter_analysis</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-scipy</exec_depend>
   <exec_depend>python3-yaml</exec_depend>

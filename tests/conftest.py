@@ -4,13 +4,21 @@ from __future__ import annotations
 
 import os
 import sys
+from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
 
 sys.path.insert(0, str(Path(__file__).parent))
 
-from ros_isolation import isolated_env, next_domain_id
+from ros_isolation import isolated_env, next_domain_id, release_domains
+
+
+@pytest.fixture(autouse=True)
+def _domain_leases() -> Iterator[None]:
+    """Every domain a test leased is given back when it ends (its graphs have stopped)."""
+    yield
+    release_domains()
 
 
 @pytest.fixture

@@ -1,33 +1,31 @@
 """Isolation of integration tests on loopback DDS.
 
 Every test gets its own ``ROS_DOMAIN_ID`` and discovery limited to this host, so parallel or
-consecutive runs never see each other's traffic.
+consecutive runs never see each other's traffic. The ids are leased from the host-wide
+allocator (:mod:`flutter_bringup.domains`: one flock per id), which the SITL runs of
+``campaign run --sitl`` use too, so tests, campaign workers and other test sessions on the
+machine never share a domain. A test's leases are released when it ends (``conftest.py``).
 """
 
 from __future__ import annotations
 
-import itertools
-import os
-import random
+from flutter_bringup.domains import DEFAULT_DOMAINS, DomainLease, acquire_domain, isolated_env
 
-__all__ = ['isolated_env', 'next_domain_id']
+__all__ = ['isolated_env', 'next_domain_id', 'release_domains']
 
-# Fast DDS computes ports from the domain id; 1..100 stays well inside the valid range.
-_DOMAIN_MIN, _DOMAIN_MAX = 1, 100
-_counter = itertools.count(random.Random(os.getpid()).randrange(_DOMAIN_MAX))
+#: Wall time to wait for a free id when all are leased [s].
+_LEASE_TIMEOUT_S = 60.0
+_held: list[DomainLease] = []
 
 
 def next_domain_id() -> int:
-    """Return a domain id not used before by this test process."""
-    return _DOMAIN_MIN + next(_counter) % (_DOMAIN_MAX - _DOMAIN_MIN + 1)
+    """Lease a domain id that no other process on this host holds; kept until released."""
+    lease = acquire_domain(DEFAULT_DOMAINS, timeout=_LEASE_TIMEOUT_S)
+    _held.append(lease)
+    return lease.domain_id
 
 
-def isolated_env(domain_id: int, **extra: str) -> dict[str, str]:
-    """Return a copy of the environment confined to ``domain_id`` on localhost."""
-    env = dict(os.environ)
-    env.pop('ROS_LOCALHOST_ONLY', None)  # deprecated in Jazzy, conflicts with the range
-    env['ROS_DOMAIN_ID'] = str(domain_id)
-    env['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
-    env['PYTHONUNBUFFERED'] = '1'
-    env.update(extra)
-    return env
+def release_domains() -> None:
+    """Give back every id leased by :func:`next_domain_id` (the end of a test)."""
+    while _held:
+        _held.pop().release()

@@ -5,12 +5,14 @@
     campaign check CAMPAIGN.yaml                 # validate; points per study, what is left out
     campaign run CAMPAIGN.yaml [--out DIR] [--workers N] [--chunk N]
                                [--scheduler ADDRESS] [--dashboard-address ADDR]
-                               [--no-progress] [--extend]
+                               [--no-progress] [--extend] [--sitl K [--sitl-seed S]]
 
 ``run`` starts an embedded Dask cluster (``--workers`` processes, one thread each) unless
 ``--scheduler`` names a running one. Rows go to ``--out`` (default
 ``campaign_results/<name>``); running the same command again resumes: ids already written are
-skipped. Exit status: 0 done, 1 runtime failure, 2 invalid campaign file or arguments, 130
+skipped. ``--sitl K`` then re-runs K of the points as the node graph over DDS and compares
+(:mod:`flutter_campaign.sitl`, ``docs/sitl.md``). Exit status: 0 done, 1 runtime failure, 2
+invalid campaign file or arguments, 3 a SITL graph run disagrees with the seam, 130
 interrupted (the rows written so far are kept).
 """
 
@@ -61,6 +63,16 @@ def _parser() -> argparse.ArgumentParser:
         action="store_true",
         help="accept a results directory of this campaign with another set of points",
     )
+    run.add_argument(
+        "--sitl",
+        type=int,
+        default=0,
+        metavar="K",
+        help="then re-run K points as the node graph over DDS and compare (docs/sitl.md)",
+    )
+    run.add_argument(
+        "--sitl-seed", type=int, default=0, help="seed of the SITL point choice [%(default)s]"
+    )
     return p
 
 
@@ -80,8 +92,8 @@ def _summary(campaign: Campaign, expansion: Expansion) -> str:
 
 
 def _run(args: argparse.Namespace, campaign: Campaign, expansion: Expansion) -> int:
-    if args.chunk < 1 or args.workers < 1:
-        print("campaign: --chunk and --workers must be >= 1", file=sys.stderr)
+    if args.chunk < 1 or args.workers < 1 or args.sitl < 0:
+        print("campaign: --chunk and --workers must be >= 1, --sitl >= 0", file=sys.stderr)
         return 2
     out = args.out or Path("campaign_results") / campaign.name
     identity = StoreIdentity(
@@ -93,7 +105,8 @@ def _run(args: argparse.Namespace, campaign: Campaign, expansion: Expansion) -> 
         if done == len(expansion.points):
             store.bind(identity, extend=args.extend)
             print("nothing to run")
-            return 0
+            if not args.sitl:
+                return 0
         dashboard = None if args.dashboard_address.lower() == "none" else args.dashboard_address
         with open_client(
             scheduler=args.scheduler, workers=args.workers, dashboard_address=dashboard
@@ -111,10 +124,23 @@ def _run(args: argparse.Namespace, campaign: Campaign, expansion: Expansion) -> 
                 extend=args.extend,
                 progress=not args.no_progress,
             )
-    print(
-        f"done: {result.ran} runs in {result.seconds:.1f} s ({result.runs_per_second:.1f} runs/s); "
-        f"{store.rows} of {result.total} written in {out}"
-    )
+            print(
+                f"done: {result.ran} runs in {result.seconds:.1f} s "
+                f"({result.runs_per_second:.1f} runs/s); "
+                f"{store.rows} of {result.total} written in {out}",
+                flush=True,
+            )
+            if args.sitl:
+                from .sitl import confirm  # noqa: PLC0415 - the DDS path only
+
+                return confirm(
+                    expansion.points,
+                    store.read(),
+                    k=args.sitl,
+                    seed=args.sitl_seed,
+                    client=client,
+                    results_dir=out,
+                )
     return 0
 
 

@@ -1,0 +1,810 @@
+"""SITL confirmation: campaign points re-run as the real node graph over DDS, and compared.
+
+``campaign run FILE --sitl K`` picks ``K`` points of the finished campaign
+(:func:`select_points`) and runs each as the ROS 2 node graph (plant, STR, supervisor,
+recorder: separate processes, loopback DDS, lockstep) with the scenario runner
+(:func:`flutter_bringup.runner.run_scenario`), recorded to a bag. The recorded ``y`` and ``u``
+are compared sample by sample with the seam's own trajectory for the same point and seed, and
+the campaign metrics are computed from both (:func:`run_point`). ``docs/sitl.md`` explains
+the mapping, the domains and the tolerances.
+
+The graph runs go to the campaign's Dask cluster (:func:`run_sitl`: ``client.submit`` of
+:func:`run_point`, which calls the runner in the worker process). Each run leases its own
+``ROS_DOMAIN_ID`` from the host-wide allocator (:mod:`flutter_bringup.domains`).
+
+This module imports ``flutter_bringup``, ``flutter_analysis`` and ``yaml`` only inside its
+functions: ``flutter_campaign`` stays importable without rclpy for the batch path.
+
+How a point becomes a scenario (:func:`scenario_for`): the base scenario ``constant_speed``
+(reduced plant) or ``full_order_constant`` (full order) with overrides of
+
+* the run: ``duration``, ``seed``, ``name`` (``sitl-<id>``), ``expect`` (the batch verdict,
+  so that the runner's exit status says whether the graph's verdict is the batch's);
+* the plant: ``plant_model``, ``configuration``, the speed profile (``speed_ratio`` or the
+  ``ramp_*`` parameters), ``variation`` (one fraction for omega_n, zeta and b0 on the reduced
+  plant, the flutter-speed error on the full order), ``gust_intensity``,
+  ``sensor_noise_intensity``, ``structural_limit`` (= ``divergence_limit``) and a 10 s
+  ``lockstep_timeout`` (a slow machine must never make the plant hold a command);
+* the STR: ``mode`` and every parameter of the seam's :class:`~flutter_core.selftuner.StrConfig`
+  that differs from the node's default (``beta``, ``lambda_prime``, ``p0_choice``,
+  ``trace_limit``, the full-order design model and actuator limit), through
+  :func:`flutter_core.str_parameters.parameters_from_config`, and checked back with
+  :func:`~flutter_core.str_parameters.config_from_parameters`: the node's configuration *is*
+  the seam's, gate, robust update and health monitor included;
+* the supervisor: the mode protocol (``adaptive_onset_speed_ratio``: the seam's onset as a
+  speed ratio when it falls after sample 0; 0, i.e. no switch, with the STR started in
+  ``adaptive`` when the seam adapts from sample 0, or in ``fixed_gain``/``open_loop``
+  otherwise) and ``stores_release_time`` (one sample after the seam's, see below).
+
+Refused (:func:`refusal`): ``indirect`` and ``lqg`` (no node implements them), a reduced
+plant whose three parameter errors differ (the plant node takes one ``variation`` for all
+three), a parameter error outside the node's [-0.5, 0.5], and whatever the runner's scenario
+check refuses (its reason is kept).
+
+The release. The seam's condition schedule makes the plant's step from ``x_R`` to
+``x_{R+1}`` the first one with the released wing (``R = release_time / dt``), and the STR
+starts its ``beta`` schedule on the step that answers ``y_R``. The plant node switches the
+wing *before producing* the sample the release event names, and the STR starts its schedule
+on that sample. Mapping the release to sample ``R + 1`` gives the seam's plant exactly; the
+STR's schedule then starts one sample after the seam's. ``open_loop`` and ``fixed_gain`` do
+not use ``beta``, so they agree exactly; for ``adaptive`` the reference is the seam's loop
+with the STR's schedule started at ``R + 1`` (column ``reference``), and the seam's own
+metrics stay in the row beside it.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import os
+import socket
+import time
+from collections import Counter
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+import pyarrow as pa
+import pyarrow.parquet as pq
+
+from . import simulate
+from .errors import CampaignError
+from .points import CONTROLLERS, CampaignPoint
+
+if TYPE_CHECKING:
+    from distributed import Client
+
+    from flutter_analysis.bagdata import RunData
+    from flutter_bringup.domains import DomainRange
+    from flutter_core.simulation import ClosedLoopResult, ScheduledEvent
+
+__all__ = [
+    "EXIT_SITL_DISAGREES",
+    "METRICS",
+    "METRIC_RTOL",
+    "SITL_DIR",
+    "SITL_SCHEMA",
+    "TRAJECTORY_TOL",
+    "Selection",
+    "SitlError",
+    "SitlScenario",
+    "check_scenario",
+    "compare",
+    "confirm",
+    "graph_trajectory",
+    "reference_trajectory",
+    "refusal",
+    "run_point",
+    "run_sitl",
+    "scenario_for",
+    "select_points",
+    "summary",
+    "trajectory_metrics",
+]
+
+#: The campaign metrics compared between the graph and the seam.
+METRICS = (
+    "stable",
+    "diverged",
+    "divergence_time",
+    "rms_y",
+    "rms_u",
+    "saturated_pct",
+    "max_abs_u",
+    "cost_ratio",
+)
+#: Largest |graph - reference| of a ``y`` [g] or ``u`` [rad] sample that still agrees. The two
+#: run the same float64 operations in the same order on the same noise draws, and the
+#: messages carry float64, so the difference is exactly 0 (measured); 1e-12 only leaves room
+#: for a platform's libm.
+TRAJECTORY_TOL = 1e-12
+#: Relative tolerance of the float metrics (rms, %, max, J/J*): reductions of identical
+#: samples, so equal; 1e-9 as for any reduction of agreeing samples.
+METRIC_RTOL = 1e-9
+#: Sub-directory of a results directory with the SITL rows and runs (``_``: Parquet readers
+#: of the results directory skip it).
+SITL_DIR = "_sitl"
+_SITL_FILE = "sitl.parquet"
+#: Seam convention vs the graph's: the plant node switches before the sample its event names.
+_RELEASE_LAG = 1
+_LOCKSTEP_TIMEOUT_S = 10.0
+_NODE_VARIATION_LIMIT = 0.5
+_NO_NODE = {
+    "indirect": "indirect has no node (the STR node runs open_loop, fixed_gain and adaptive)",
+    "lqg": "lqg has no node (the full-knowledge LQG exists only in flutter_core)",
+}
+
+
+class SitlError(CampaignError, RuntimeError):
+    """A SITL confirmation could not be run (no eligible point, a graph that failed)."""
+
+
+@dataclass(frozen=True)
+class SitlScenario:
+    """A point as the runner takes it: a base scenario and overrides.
+
+    Attributes
+    ----------
+    base : str
+        Installed scenario name (``constant_speed`` or ``full_order_constant``).
+    overrides : dict
+        ``node.param`` and run-setting overrides (``run_scenario --set``).
+    reference : str
+        What the graph is compared with: ``seam``, or ``seam, beta schedule from sample N``
+        (an ``adaptive`` run with a release, see the module docstring).
+    """
+
+    base: str
+    overrides: dict[str, Any]
+    reference: str = "seam"
+
+
+# -- the mapping -------------------------------------------------------------------------------
+def refusal(point: CampaignPoint) -> str | None:
+    """Why ``point`` cannot run as the node graph, or ``None`` (the runner's check aside)."""
+    if point.controller in _NO_NODE:
+        return _NO_NODE[point.controller]
+    if point.plant == "reduced":
+        errors = {point.variation_frequency, point.variation_damping, point.variation_gain}
+        if len(errors) > 1:
+            return (
+                "the plant node takes one variation for omega_n, zeta and b0 together; "
+                f"this point has {point.variation_frequency:g}, {point.variation_damping:g}, "
+                f"{point.variation_gain:g}"
+            )
+        error = point.variation_frequency
+    else:
+        error = point.flutter_speed_error
+    if abs(error) > _NODE_VARIATION_LIMIT:
+        return f"parameter error {error:g} is outside the plant node's [-0.5, 0.5]"
+    return None
+
+
+def _mode_protocol(point: CampaignPoint) -> tuple[str, float]:
+    """The STR's start mode and the supervisor's onset ratio (0: no switch)."""
+    if point.controller == "open_loop":
+        return "open_loop", 0.0
+    if point.controller == "fixed_gain":
+        return "fixed_gain", 0.0
+    onset = point.onset_index
+    if onset == 0:
+        return "adaptive", 0.0
+    if onset is None:
+        return "fixed_gain", 0.0  # the seam never switches within the run
+    return "fixed_gain", point.adaptive_onset_speed_ratio
+
+
+def _str_overrides(point: CampaignPoint, mode: str) -> dict[str, Any]:
+    from flutter_core.str_parameters import (  # noqa: PLC0415
+        config_from_parameters,
+        default_parameters,
+        parameters_from_config,
+    )
+
+    config = simulate._config(point)  # the seam's own StrConfig for this point
+    wanted = parameters_from_config(config)
+    defaults = default_parameters()
+    changed = {
+        k: v for k, v in wanted.items() if k not in ("mode", "sample_rate") and v != defaults[k]
+    }
+    if config_from_parameters({**defaults, **changed}) != config:
+        raise SitlError(f"point {point.id}: the STR node cannot take the seam's StrConfig")
+    return {"str.mode": mode, **{f"str.{k}": v for k, v in changed.items()}}
+
+
+def scenario_for(point: CampaignPoint, *, expect: str | None = None) -> SitlScenario:
+    """The scenario and overrides that run ``point`` as the node graph (module docstring).
+
+    Parameters
+    ----------
+    point : CampaignPoint
+        The run.
+    expect : str, optional
+        ``stable`` or ``diverged``: the outcome the runner's exit status checks.
+
+    Raises
+    ------
+    SitlError
+        The point cannot be expressed (:func:`refusal` gives the reason).
+    """
+    reason = refusal(point)
+    if reason is not None:
+        raise SitlError(f"point {point.id} cannot run as the node graph: {reason}")
+    mode, onset_ratio = _mode_protocol(point)
+    o: dict[str, Any] = {
+        "name": f"sitl-{point.id}",
+        "duration": point.duration,
+        "seed": point.seed,
+        "plant.plant_model": point.plant,
+        "plant.speed_profile": point.speed_profile,
+        "plant.gust_intensity": point.gust_intensity,
+        "plant.sensor_noise_intensity": point.sensor_noise_intensity,
+        "plant.structural_limit": point.divergence_limit,
+        "plant.lockstep_timeout": _LOCKSTEP_TIMEOUT_S,
+    }
+    if expect is not None:
+        o["expect"] = expect
+    if point.plant == "full_order":
+        o["plant.configuration"] = int(point.configuration or 1)
+        o["plant.variation"] = point.flutter_speed_error
+    else:
+        o["plant.variation"] = point.variation_frequency
+    if point.speed_profile == "constant":
+        o["plant.speed_ratio"] = point.speed_ratio
+    else:
+        for name in ("ramp_start_ratio", "ramp_end_ratio", "ramp_duration", "ramp_start_time"):
+            o[f"plant.{name}"] = getattr(point, name)
+    o.update(_str_overrides(point, mode))
+    o["supervisor.adaptive_onset_speed_ratio"] = onset_ratio
+    release = point.release_index
+    reference = "seam"
+    if release is None:
+        o["supervisor.stores_release_time"] = -1.0
+    else:
+        graph_release = release + _RELEASE_LAG
+        o["supervisor.stores_release_time"] = round(graph_release * point.dt, 9)
+        if point.controller == "adaptive":
+            reference = f"seam, beta schedule from sample {graph_release}"
+    base = "constant_speed" if point.plant == "reduced" else "full_order_constant"
+    return SitlScenario(base, o, reference)
+
+
+def check_scenario(plan: SitlScenario) -> str | None:
+    """The runner's reason to refuse ``plan`` (its whole scenario check), or ``None``."""
+    from flutter_bringup.scenario import ScenarioError, find_scenario, load_scenario  # noqa: PLC0415
+
+    try:
+        load_scenario(find_scenario(plan.base), overrides=plan.overrides)
+    except ScenarioError as exc:
+        return str(exc)
+    return None
+
+
+# -- the reference: the seam's own loop --------------------------------------------------------
+def _seam_events(point: CampaignPoint, str_release: int | None) -> list[ScheduledEvent]:
+    """The seam's events; with ``str_release``, the STR's release moved to that sample."""
+    if str_release is None or point.release_index is None or point.controller != "adaptive":
+        return simulate._events(point, _switch(point))
+    from flutter_core.simulation import ScheduledEvent  # noqa: PLC0415
+
+    def signal_release(c: Any, _p: object) -> None:
+        c.start_stores_release()
+
+    carried = dataclasses.replace(point, release_time=None)  # the mode switch only
+    return [*simulate._events(carried, _switch(point)), ScheduledEvent(str_release, signal_release)]
+
+
+def _switch(point: CampaignPoint) -> int | None:
+    return point.onset_index if point.controller in ("adaptive", "indirect") else None
+
+
+def reference_trajectory(
+    point: CampaignPoint, *, str_release: int | None = None
+) -> ClosedLoopResult:
+    """The seam's closed loop for ``point``, recorded (what :func:`simulate_points` runs).
+
+    ``str_release``: start the STR's ``beta`` schedule at this sample instead of the seam's
+    release sample (the graph's convention, see the module docstring).
+    """
+    from flutter_core.simulation import simulate_closed_loop  # noqa: PLC0415
+
+    plant = simulate._plant(point)
+    switch = _switch(point)
+    controller = simulate._controller(point, plant, simulate._first_mode(point, switch))
+    return simulate_closed_loop(
+        plant=plant,  # type: ignore[arg-type]
+        controller=controller,  # type: ignore[arg-type]
+        steps=point.steps,
+        condition_schedule=point.condition_at,
+        events=_seam_events(point, str_release),
+        divergence_limit=point.divergence_limit,
+    )
+
+
+def trajectory_metrics(result: ClosedLoopResult, point: CampaignPoint) -> dict[str, Any]:
+    """The campaign's result columns of a recorded loop (the seam's own metric code)."""
+    from flutter_core.errors import FlutterCoreError  # noqa: PLC0415
+
+    try:
+        xi = simulate._xi(point) if point.plant == "reduced" else math.nan
+    except FlutterCoreError:  # as the seam: no known-parameter optimum at that condition
+        xi = math.nan
+    switch = _switch(point)
+    t_event = max(
+        (i * point.dt for i in (switch, point.release_index) if i is not None), default=0.0
+    )
+    row = simulate._metrics(result, point, xi=xi, t_event=t_event)
+    row["adaptive_from"] = math.nan if switch is None else switch * point.dt
+    return row
+
+
+# -- the graph ---------------------------------------------------------------------------------
+def graph_trajectory(
+    data: RunData, point: CampaignPoint, *, divergence_sample: int | None
+) -> ClosedLoopResult:
+    """The recorded run as the seam's :class:`~flutter_core.simulation.ClosedLoopResult`.
+
+    Samples ``0 .. steps - 1`` (the plant also publishes sample ``steps``, the end of the last
+    interval, which the seam does not record); from a divergence on, NaN, as in the seam (the
+    STR answered that sample, the seam stops before it). Samples missing from the bag are NaN.
+    """
+    from flutter_core.simulation import ClosedLoopResult  # noqa: PLC0415
+
+    n = point.steps
+
+    def column(values: np.ndarray, fill: Any) -> np.ndarray:
+        out = np.full((n, *values.shape[1:]), fill, dtype=values.dtype)
+        rows = data.sample
+        keep = (rows >= 0) & (rows < n)
+        out[rows[keep]] = values[keep]
+        if divergence_sample is not None and divergence_sample < n:
+            out[divergence_sample:] = fill
+        return out
+
+    nan = math.nan
+    return ClosedLoopResult(
+        t=np.arange(n) * point.dt,
+        y=column(np.where(data.recorded, data.y, nan), nan),
+        u_commanded=column(data.u_commanded, nan),
+        u_applied=column(data.u_applied, nan),
+        theta=column(data.theta, nan),
+        beta=column(data.beta, nan),
+        prediction_error=column(data.prediction_error, nan),
+        p_trace=column(data.p_trace, nan),
+        speed_ratio=column(data.speed_ratio, nan),
+        saturated=column(data.saturated, False),
+        adapting=column(data.adapting, False),
+        stores_released=column(data.stores == 1, False),
+        mode=column(data.mode, -1),
+        q0_bar=simulate._config(point).q0_bar,
+        diverged=divergence_sample is not None and divergence_sample < n,
+        dt=point.dt,
+    )
+
+
+def _divergence_index(result: ClosedLoopResult) -> int | None:
+    if not result.diverged:
+        return None
+    finite = np.isfinite(result.y)
+    return int(np.argmin(finite)) if not finite.all() else result.y.size
+
+
+def _same(a: Any, b: Any) -> bool:
+    if isinstance(a, bool | np.bool_) or isinstance(b, bool | np.bool_):
+        return bool(a) == bool(b)
+    a, b = float(a), float(b)
+    if math.isnan(a) or math.isnan(b):
+        return math.isnan(a) and math.isnan(b)
+    if math.isinf(a) or math.isinf(b):
+        return a == b
+    return abs(a - b) <= METRIC_RTOL * max(abs(a), abs(b)) + 1e-300
+
+
+def compare(
+    graph: ClosedLoopResult, reference: ClosedLoopResult, point: CampaignPoint
+) -> dict[str, Any]:
+    """Sample-by-sample and metric comparison of a graph run with its reference.
+
+    Returns the graph's and the reference's metrics, the samples compared, ``max_abs_dy``,
+    ``max_abs_du`` (applied), both divergence samples, ``agree`` and, if not, ``disagreement``
+    (the first reason).
+    """
+    k_graph, k_ref = _divergence_index(graph), _divergence_index(reference)
+    n = min(k for k in (k_graph, k_ref, point.steps) if k is not None)
+    dy = np.abs(graph.y[:n] - reference.y[:n])
+    du = np.abs(graph.u_applied[:n] - reference.u_applied[:n])
+    max_dy = float(np.max(dy)) if n else 0.0
+    max_du = float(np.max(du)) if n else 0.0
+    g, r = trajectory_metrics(graph, point), trajectory_metrics(reference, point)
+    reasons = []
+    if k_graph != k_ref:
+        reasons.append(f"divergence sample {k_graph} in the graph, {k_ref} in the reference")
+    if not (max_dy <= TRAJECTORY_TOL and max_du <= TRAJECTORY_TOL):  # NaN: a missing sample
+        first = int(np.argmax(~((dy <= TRAJECTORY_TOL) & (du <= TRAJECTORY_TOL))))
+        reasons.append(
+            f"y/u differ from sample {first} (max |dy| {max_dy:.3g} g, |du| {max_du:.3g} rad)"
+        )
+    reasons += [
+        f"{m}: graph {g[m]!r}, reference {r[m]!r}" for m in METRICS if not _same(g[m], r[m])
+    ]
+    return {
+        "graph": {m: g[m] for m in METRICS},
+        "reference": {m: r[m] for m in METRICS},
+        "samples_compared": n,
+        "max_abs_dy": max_dy,
+        "max_abs_du": max_du,
+        "graph_divergence_sample": k_graph,
+        "reference_divergence_sample": k_ref,
+        "agree": not reasons,
+        "disagreement": "; ".join(reasons) or None,
+    }
+
+
+def run_point(
+    point: CampaignPoint,
+    *,
+    output_root: str | Path,
+    expect: str | None = None,
+    domains: DomainRange | Sequence[int] | None = None,
+    lock_dir: str | Path | None = None,
+    domain_seed: int | None = None,
+    mapping: Callable[..., SitlScenario] = scenario_for,
+    lease_timeout: float = 600.0,
+) -> dict[str, Any]:
+    """Run ``point`` as the node graph and compare it with the seam (the SITL task).
+
+    Runs in the calling process (a Dask worker under :func:`run_sitl`): leases a domain
+    (:func:`flutter_bringup.domains.acquire_domain`), runs the runner with recording under
+    ``output_root/<id>/``, reads the bag (:func:`flutter_analysis.bagdata.load_run`), runs the
+    reference loop and compares (:func:`compare`).
+
+    Parameters
+    ----------
+    point : CampaignPoint
+        The run (see :func:`refusal`).
+    output_root : path
+        Where the run folder goes.
+    expect : str, optional
+        The batch verdict (``stable``/``diverged``), for the runner's exit status.
+    domains, lock_dir : optional
+        The allocator's range and lock directory (defaults: :mod:`flutter_bringup.domains`).
+    domain_seed : int, optional
+        Seeds the allocator's first id (tests: every lessee then tries the same id first).
+    mapping : callable
+        ``point, expect=... -> SitlScenario`` (:func:`scenario_for`).
+    lease_timeout : float
+        Wall time to wait for a free domain [s].
+
+    Returns
+    -------
+    dict
+        The SITL row (:data:`SITL_SCHEMA`).
+    """
+    import random  # noqa: PLC0415
+
+    from flutter_analysis.bagdata import load_run  # noqa: PLC0415
+    from flutter_bringup.domains import DEFAULT_DOMAINS, acquire_domain  # noqa: PLC0415
+    from flutter_bringup.runner import run_scenario  # noqa: PLC0415
+    from flutter_bringup.scenario import find_scenario, load_scenario  # noqa: PLC0415
+
+    plan = mapping(point, expect=expect)
+    scenario = load_scenario(find_scenario(plan.base), overrides=plan.overrides)
+    root = Path(output_root) / point.id
+    root.mkdir(parents=True, exist_ok=True)
+    rng = random.Random(domain_seed) if domain_seed is not None else None
+    with acquire_domain(
+        domains or DEFAULT_DOMAINS,
+        lock_dir=Path(lock_dir) if lock_dir is not None else None,
+        timeout=lease_timeout,
+        rng=rng,
+    ) as lease:
+        started = time.time()
+        result = run_scenario(
+            scenario,
+            output_root=root,
+            record=True,
+            env=lease.env(),
+            echo=False,
+            on_started=lambda nodes: lease.record(n.process.pid for n in nodes.values()),
+        )
+        ended = time.time()
+    row: dict[str, Any] = {
+        "id": point.id,
+        "controller": point.controller,
+        "plant": point.plant,
+        "seed": point.seed,
+        "reference": plan.reference,
+        "domain_id": lease.domain_id,
+        "host": socket.gethostname(),
+        "worker_pid": os.getpid(),
+        "started": started,
+        "ended": ended,
+        "run_dir": str(result.run_dir),
+        "exit_status": result.exit_status,
+        "verdict": result.verdict.describe(),
+    }
+    str_release = None
+    if plan.reference != "seam" and point.release_index is not None:
+        str_release = point.release_index + _RELEASE_LAG
+    reference = reference_trajectory(point, str_release=str_release)
+    seam = reference if str_release is None else reference_trajectory(point)
+    seam_row = trajectory_metrics(seam, point)
+    if result.failures:
+        return _row(row, None, seam_row, error="; ".join(f.split("\n")[0] for f in result.failures))
+    data = load_run(result.run_dir)
+    k = result.verdict.sample if result.verdict.diverged else None
+    graph = graph_trajectory(data, point, divergence_sample=k)
+    comparison = compare(graph, reference, point)
+    if str_release is not None:  # the documented difference, measured against the seam itself
+        ends = (_divergence_index(graph), _divergence_index(seam), point.steps)
+        m = min(x for x in ends if x is not None)
+        comparison["seam_max_abs_dy"] = float(np.nanmax(np.abs(graph.y[:m] - seam.y[:m])))
+    row["deadline_misses"] = data.deadline_misses
+    if data.deadline_misses and comparison["agree"]:
+        comparison["agree"] = False
+        comparison["disagreement"] = f"{data.deadline_misses} deadline misses in lockstep"
+    return _row(row, comparison, seam_row, error=None)
+
+
+def _row(
+    base: dict[str, Any],
+    comparison: dict[str, Any] | None,
+    seam_row: dict[str, Any],
+    *,
+    error: str | None,
+) -> dict[str, Any]:
+    row = dict(base)
+    nan = math.nan
+    for m in METRICS:
+        row[f"graph_{m}"] = comparison["graph"][m] if comparison else None
+        row[f"reference_{m}"] = comparison["reference"][m] if comparison else None
+        row[f"seam_{m}"] = seam_row[m]
+    c = comparison or {}
+    row["samples_compared"] = c.get("samples_compared", 0)
+    row["graph_divergence_sample"] = c.get("graph_divergence_sample")
+    row["reference_divergence_sample"] = c.get("reference_divergence_sample")
+    row["max_abs_dy"] = c.get("max_abs_dy", nan)
+    row["max_abs_du"] = c.get("max_abs_du", nan)
+    row["seam_max_abs_dy"] = c.get("seam_max_abs_dy", c.get("max_abs_dy", nan))
+    row.setdefault("deadline_misses", None)
+    row["agree"] = bool(c.get("agree", False))
+    row["disagreement"] = c.get("disagreement") if comparison else f"graph failed: {error}"
+    row["error"] = error
+    return row
+
+
+_BOOL_METRICS = ("stable", "diverged")
+#: One row per confirmed point.
+SITL_SCHEMA = pa.schema(
+    [
+        ("id", pa.string()),
+        ("controller", pa.string()),
+        ("plant", pa.string()),
+        ("seed", pa.int64()),
+        ("selected_as", pa.string()),
+        ("reference", pa.string()),
+        ("domain_id", pa.int64()),
+        ("host", pa.string()),
+        ("worker_pid", pa.int64()),
+        ("started", pa.float64()),
+        ("ended", pa.float64()),
+        ("run_dir", pa.string()),
+        ("exit_status", pa.int64()),
+        ("verdict", pa.string()),
+        *(
+            (f"{side}_{m}", pa.bool_() if m in _BOOL_METRICS else pa.float64())
+            for m in METRICS
+            for side in ("graph", "reference", "seam")
+        ),
+        ("samples_compared", pa.int64()),
+        ("graph_divergence_sample", pa.int64()),
+        ("reference_divergence_sample", pa.int64()),
+        ("max_abs_dy", pa.float64()),
+        ("max_abs_du", pa.float64()),
+        ("seam_max_abs_dy", pa.float64()),
+        ("deadline_misses", pa.int64()),
+        ("agree", pa.bool_()),
+        ("disagreement", pa.string()),
+        ("error", pa.string()),
+    ]
+)
+
+
+# -- which points ------------------------------------------------------------------------------
+@dataclass(frozen=True)
+class Selection:
+    """The points picked for SITL and what was left out.
+
+    Attributes
+    ----------
+    points : tuple of CampaignPoint
+        In the order picked.
+    classes : tuple of str
+        ``controller/outcome`` of each picked point.
+    refused : dict
+        Reason -> number of campaign points that cannot run as the graph.
+    """
+
+    points: tuple[CampaignPoint, ...]
+    classes: tuple[str, ...]
+    refused: dict[str, int]
+
+
+def _outcome(row: dict[str, Any]) -> str:
+    if row["diverged"]:
+        return "diverged"
+    return "stable" if row["stable"] else "unsettled"
+
+
+def select_points(
+    points: Sequence[CampaignPoint],
+    results: pa.Table,
+    k: int,
+    *,
+    seed: int = 0,
+    check: Callable[[CampaignPoint], str | None] | None = None,
+) -> Selection:
+    """``k`` points for SITL, spread over controllers and batch outcomes, seeded.
+
+    The rule. The eligible points are those with a batch row without ``error`` that
+    :func:`refusal` (and ``check``, e.g. the runner's scenario check) accepts. They fall into
+    classes ``(controller, outcome)``, outcome ``stable``, ``diverged`` or ``unsettled`` (neither:
+    growing or saturating at the end). Each pick takes a class whose controller and outcome are
+    both not yet covered if there is one, else one with a new controller or a new outcome, else
+    the class picked least; ties, and the point within the class, are drawn with
+    ``numpy.random.Generator(PCG64(seed))``. A point whose ``check`` fails is left out and
+    another is drawn.
+    """
+    by_id = {p.id: p for p in points}
+    rows = [r for r in results.to_pylist() if r["id"] in by_id and r["error"] is None]
+    refused: Counter[str] = Counter()
+    classes: dict[tuple[str, str], list[CampaignPoint]] = {}
+    for r in sorted(rows, key=lambda r: r["id"]):
+        point = by_id[r["id"]]
+        reason = refusal(point)
+        if reason is not None:
+            refused[reason.split(";")[0]] += 1
+            continue
+        classes.setdefault((point.controller, _outcome(r)), []).append(point)
+    rng = np.random.Generator(np.random.PCG64(seed))
+    picked: list[CampaignPoint] = []
+    labels: list[str] = []
+    count: Counter[tuple[str, str]] = Counter()
+    order = {c: i for i, c in enumerate(CONTROLLERS)}
+    while len(picked) < k and classes:
+        seen_c = {c for c, _ in count}
+        seen_o = {o for _, o in count}
+        keys = sorted(classes, key=lambda key: (order[key[0]], key[1]))
+
+        def rank(
+            key: tuple[str, str], seen_c: set[str] = seen_c, seen_o: set[str] = seen_o
+        ) -> tuple[int, int]:
+            new = (key[0] not in seen_c) + (key[1] not in seen_o)
+            return (-new, count[key])
+
+        best = min(rank(key) for key in keys)
+        ties = [key for key in keys if rank(key) == best]
+        key = ties[int(rng.integers(len(ties)))]
+        pool = classes[key]
+        point = pool.pop(int(rng.integers(len(pool))))
+        if not pool:
+            del classes[key]
+        reason = check(point) if check is not None else None
+        if reason is not None:
+            refused[reason] += 1
+            continue
+        picked.append(point)
+        labels.append(f"{key[0]}/{key[1]}")
+        count[key] += 1
+    return Selection(tuple(picked), tuple(labels), dict(refused))
+
+
+# -- the campaign step -------------------------------------------------------------------------
+def run_sitl(
+    points: Sequence[CampaignPoint],
+    results: pa.Table,
+    *,
+    k: int,
+    client: Client,
+    results_dir: str | Path,
+    seed: int = 0,
+    **task_options: Any,
+) -> pa.Table:
+    """Pick ``k`` points, run them as the node graph on the cluster, write and return the rows.
+
+    The rows go to ``<results_dir>/_sitl/sitl.parquet`` (rows of earlier SITL runs of other
+    points are kept; a point run again replaces its row), the run folders to
+    ``<results_dir>/_sitl/runs/<id>/``. ``task_options`` go to :func:`run_point`.
+
+    Raises
+    ------
+    SitlError
+        No point of the campaign can run as the graph.
+    """
+    selection = select_points(
+        points, results, k, seed=seed, check=lambda p: check_scenario(scenario_for(p))
+    )
+    if not selection.points:
+        raise SitlError(f"no campaign point can run as the node graph ({selection.refused})")
+    verdicts = {r["id"]: r for r in results.to_pylist()}
+    out = Path(results_dir) / SITL_DIR
+    runs = out / "runs"
+    futures = [
+        client.submit(
+            run_point,
+            p,
+            output_root=str(runs),
+            expect="diverged" if verdicts[p.id]["diverged"] else "stable",
+            key=f"sitl-{p.id}-{time.time_ns()}",
+            pure=False,
+            **task_options,
+        )
+        for p in selection.points
+    ]
+    rows = client.gather(futures)
+    for row, label in zip(rows, selection.classes, strict=True):
+        row["selected_as"] = label
+    table = pa.Table.from_pylist(rows, schema=SITL_SCHEMA)
+    _write(out / _SITL_FILE, table)
+    return table.replace_schema_metadata(
+        {"refused": ";".join(f"{r}={n}" for r, n in selection.refused.items())}
+    )
+
+
+def _write(path: Path, table: pa.Table) -> None:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    if path.exists():
+        old = pq.read_table(path)
+        new = set(table.column("id").to_pylist())
+        keep = [i for i, pid in enumerate(old.column("id").to_pylist()) if pid not in new]
+        table = pa.concat_tables([old.take(keep).cast(SITL_SCHEMA), table])
+    tmp = path.with_name(f".{path.name}.tmp")
+    pq.write_table(table, tmp)
+    tmp.replace(path)  # atomic: a reader sees the old rows or the new ones
+
+
+def summary(table: pa.Table) -> str:
+    """A few lines: agreement per point and overall."""
+    lines = []
+    for r in table.to_pylist():
+        state = "agree" if r["agree"] else "DISAGREE"
+        if r["error"] is not None:
+            outcome = "failed"
+        else:
+            outcome = _outcome({"diverged": r["graph_diverged"], "stable": r["graph_stable"]})
+        lines.append(
+            f"  {r['id']} {r['selected_as'] or '':<22} {state}: graph {outcome} "
+            f"({r['verdict']}); max |dy| {r['max_abs_dy']:.3g} g, |du| {r['max_abs_du']:.3g} "
+            f"rad over {r['samples_compared']} samples; rms y {r['graph_rms_y']} vs "
+            f"{r['reference_rms_y']} (domain {r['domain_id']}; {r['reference']})"
+            + ("" if r["agree"] else f"\n      {r['disagreement']}")
+        )
+    agree = sum(bool(r["agree"]) for r in table.to_pylist())
+    lines.insert(0, f"sitl: {agree} of {table.num_rows} graph runs agree with the seam")
+    return "\n".join(lines)
+
+
+#: ``campaign run`` exit status when a SITL graph run disagrees with the seam or fails.
+EXIT_SITL_DISAGREES = 3
+
+
+def confirm(
+    points: Sequence[CampaignPoint],
+    results: pa.Table,
+    *,
+    k: int,
+    seed: int,
+    client: Client,
+    results_dir: str | Path,
+) -> int:
+    """``campaign run --sitl K``: run, print the summary; the command's exit status."""
+    print(f"sitl: {k} points as the node graph over DDS (selection seed {seed})", flush=True)
+    table = run_sitl(points, results, k=k, client=client, results_dir=results_dir, seed=seed)
+    refused = (table.schema.metadata or {}).get(b"refused", b"").decode()
+    print(summary(table))
+    if refused:
+        print(f"  not runnable as the graph: {refused.replace(';', '; ')}")
+    print(f"  rows: {Path(results_dir) / SITL_DIR / _SITL_FILE}", flush=True)
+    return 0 if all(table.column("agree").to_pylist()) else EXIT_SITL_DISAGREES
