@@ -69,6 +69,8 @@ import numpy as np
 import pyarrow as pa
 import pyarrow.parquet as pq
 
+from flutter_core.selftuner import ControllerMode
+
 from . import simulate
 from .errors import CampaignError
 from .points import CONTROLLERS, CampaignPoint
@@ -101,6 +103,7 @@ __all__ = [
     "scenario_for",
     "select_points",
     "summary",
+    "supervisor_switch_sample",
     "trajectory_metrics",
 ]
 
@@ -130,6 +133,12 @@ _SITL_FILE = "sitl.parquet"
 #: Seam convention vs the graph's: the plant node switches before the sample its event names.
 _RELEASE_LAG = 1
 _LOCKSTEP_TIMEOUT_S = 10.0
+#: The supervisor's ``event_lead_samples`` default, the plant's flight-condition publication
+#: rule (at sample 0, each 1 s, on a V/Vf change of this much, on the release): the inputs of
+#: the supervisor's switch timing (:func:`supervisor_switch_sample`).
+_EVENT_LEAD_SAMPLES = 50
+_CONDITION_SPEED_STEP = 1e-3
+_CONDITION_PERIOD_SAMPLES = 100
 _NODE_VARIATION_LIMIT = 0.5
 _NO_NODE = {
     "indirect": "indirect has no node (the STR node runs open_loop, fixed_gain and adaptive)",
@@ -151,14 +160,22 @@ class SitlScenario:
         Installed scenario name (``constant_speed`` or ``full_order_constant``).
     overrides : dict
         ``node.param`` and run-setting overrides (``run_scenario --set``).
-    reference : str
-        What the graph is compared with: ``seam``, or ``seam, beta schedule from sample N``
-        (an ``adaptive`` run with a release, see the module docstring).
+    str_release : int or None
+        Sample at which the graph's STR starts its ``beta`` schedule when that is not the
+        seam's (an ``adaptive`` run with a release, see the module docstring); ``None``: the
+        graph runs the seam's protocol exactly.
     """
 
     base: str
     overrides: dict[str, Any]
-    reference: str = "seam"
+    str_release: int | None = None
+
+    @property
+    def reference(self) -> str:
+        """What the graph is compared with: ``seam`` or ``seam, beta schedule from sample N``."""
+        if self.str_release is None:
+            return "seam"
+        return f"seam, beta schedule from sample {self.str_release}"
 
 
 # -- the mapping -------------------------------------------------------------------------------
@@ -179,6 +196,55 @@ def refusal(point: CampaignPoint) -> str | None:
         error = point.flutter_speed_error
     if abs(error) > _NODE_VARIATION_LIMIT:
         return f"parameter error {error:g} is outside the plant node's [-0.5, 0.5]"
+    onset = point.onset_index
+    if point.controller == "adaptive" and onset is not None and onset > 0:
+        switch = supervisor_switch_sample(point)
+        if switch != onset:
+            return (
+                f"the supervisor would switch to adaptive at sample {switch}, the seam at "
+                f"{onset}: it extrapolates V/Vf from flight-condition messages and sees this "
+                "crossing too late"
+            )
+    return None
+
+
+def supervisor_switch_sample(point: CampaignPoint) -> int | None:
+    """The sample at which the supervisor would switch ``point``'s STR to adaptive.
+
+    The supervisor does not see the speed schedule: it extrapolates ``V/Vf`` linearly from the
+    plant's flight-condition messages (:meth:`SupervisorNode._onset_sample
+    <flutter_supervisor.supervisor_node.SupervisorNode._onset_sample>`) and schedules the
+    switch once the crossing is known at most ``event_lead_samples`` ahead, or
+    ``event_lead_samples`` after the first message at or above the onset. This replays both
+    rules on the point's schedule. It is the seam's onset sample on a ramp whose crossing is
+    seen coming; it is later when the crossing comes before the supervisor has two messages on
+    the ramp, or when its rate estimate spans the ramp's start (measured: 255 against 205 for
+    a ramp from 0.999 Vf starting at 2 s; ``docs/sitl.md``).
+    """
+    onset = point.adaptive_onset_speed_ratio
+    if onset <= 0.0:
+        return None
+    release = point.release_index
+    published = math.nan
+    last: tuple[int, float] | None = None
+    for i in range(point.steps):
+        v = point.speed_ratio_at(i * point.dt)
+        due = (
+            i == 0
+            or i % _CONDITION_PERIOD_SAMPLES == 0
+            or abs(v - published) >= _CONDITION_SPEED_STEP
+            or (release is not None and i == release + _RELEASE_LAG)
+        )
+        if not due:
+            continue
+        published = v
+        if v >= onset:
+            return i + _EVENT_LEAD_SAMPLES
+        if last is not None and i > last[0]:
+            rate = (v - last[1]) / (i - last[0])
+            if rate > 0.0 and (onset - v) / rate <= _EVENT_LEAD_SAMPLES:
+                return i + math.ceil((onset - v) / rate - 1e-9)
+        last = (i, v)
     return None
 
 
@@ -259,16 +325,16 @@ def scenario_for(point: CampaignPoint, *, expect: str | None = None) -> SitlScen
     o.update(_str_overrides(point, mode))
     o["supervisor.adaptive_onset_speed_ratio"] = onset_ratio
     release = point.release_index
-    reference = "seam"
+    str_release = None
     if release is None:
         o["supervisor.stores_release_time"] = -1.0
     else:
         graph_release = release + _RELEASE_LAG
         o["supervisor.stores_release_time"] = round(graph_release * point.dt, 9)
-        if point.controller == "adaptive":
-            reference = f"seam, beta schedule from sample {graph_release}"
+        if point.controller == "adaptive":  # the only controller that uses beta
+            str_release = graph_release
     base = "constant_speed" if point.plant == "reduced" else "full_order_constant"
-    return SitlScenario(base, o, reference)
+    return SitlScenario(base, o, str_release)
 
 
 def check_scenario(plan: SitlScenario) -> str | None:
@@ -391,6 +457,11 @@ def _divergence_index(result: ClosedLoopResult) -> int | None:
     return int(np.argmin(finite)) if not finite.all() else result.y.size
 
 
+def _first(mask: np.ndarray) -> int | None:
+    hits = np.flatnonzero(mask)
+    return int(hits[0]) if hits.size else None
+
+
 def _same(a: Any, b: Any) -> bool:
     if isinstance(a, bool | np.bool_) or isinstance(b, bool | np.bool_):
         return bool(a) == bool(b)
@@ -399,47 +470,89 @@ def _same(a: Any, b: Any) -> bool:
         return math.isnan(a) and math.isnan(b)
     if math.isinf(a) or math.isinf(b):
         return a == b
-    return abs(a - b) <= METRIC_RTOL * max(abs(a), abs(b)) + 1e-300
+    return abs(a - b) <= METRIC_RTOL * max(abs(a), abs(b))
+
+
+def _max_abs_difference(a: np.ndarray, b: np.ndarray) -> float:
+    """Largest |a - b|; NaN if either is NaN anywhere (a sample missing from the bag)."""
+    return float(np.max(np.abs(a - b))) if a.size else 0.0
 
 
 def compare(
-    graph: ClosedLoopResult, reference: ClosedLoopResult, point: CampaignPoint
+    graph: ClosedLoopResult,
+    reference: ClosedLoopResult,
+    point: CampaignPoint,
+    *,
+    seam: ClosedLoopResult | None = None,
 ) -> dict[str, Any]:
-    """Sample-by-sample and metric comparison of a graph run with its reference.
+    """Compare a graph run with its reference, sample by sample and by the campaign metrics.
 
-    Returns the graph's and the reference's metrics, the samples compared, ``max_abs_dy``,
-    ``max_abs_du`` (applied), both divergence samples, ``agree`` and, if not, ``disagreement``
-    (the first reason).
+    The samples compared are those before the first divergence of either run. They agree when
+    the divergence sample (or none) and the first adaptive sample are the same, every ``y``
+    and applied ``u`` is within :data:`TRAJECTORY_TOL`, and every metric of :data:`METRICS`
+    within :data:`METRIC_RTOL` (booleans, inf and NaN equal).
+
+    Parameters
+    ----------
+    graph, reference : ClosedLoopResult
+        The recorded run (:func:`graph_trajectory`) and the loop it must reproduce
+        (:func:`reference_trajectory`).
+    point : CampaignPoint
+        The run's point (windows of the metrics).
+    seam : ClosedLoopResult, optional
+        The seam's own loop when the reference is not it: ``seam_max_abs_dy`` measures the
+        documented difference.
+
+    Returns
+    -------
+    dict
+        The SITL row's comparison columns (:data:`SITL_SCHEMA`): ``graph_*``, ``reference_*``,
+        ``samples_compared``, ``max_abs_dy``, ``max_abs_du``, ``seam_max_abs_dy``, the
+        divergence and switch samples of both, ``agree`` and ``disagreement`` (the reasons).
     """
     k_graph, k_ref = _divergence_index(graph), _divergence_index(reference)
     n = min(k for k in (k_graph, k_ref, point.steps) if k is not None)
-    dy = np.abs(graph.y[:n] - reference.y[:n])
-    du = np.abs(graph.u_applied[:n] - reference.u_applied[:n])
-    max_dy = float(np.max(dy)) if n else 0.0
-    max_du = float(np.max(du)) if n else 0.0
+    dy = _max_abs_difference(graph.y[:n], reference.y[:n])
+    du = _max_abs_difference(graph.u_applied[:n], reference.u_applied[:n])
+    adaptive = ControllerMode.ADAPTIVE.value  # = AileronCommand.MODE_ADAPTIVE in the bag
+    s_graph, s_ref = _first(graph.mode[:n] == adaptive), _first(reference.mode[:n] == adaptive)
     g, r = trajectory_metrics(graph, point), trajectory_metrics(reference, point)
     reasons = []
     if k_graph != k_ref:
-        reasons.append(f"divergence sample {k_graph} in the graph, {k_ref} in the reference")
-    if not (max_dy <= TRAJECTORY_TOL and max_du <= TRAJECTORY_TOL):  # NaN: a missing sample
-        first = int(np.argmax(~((dy <= TRAJECTORY_TOL) & (du <= TRAJECTORY_TOL))))
+        reasons.append(f"divergence at sample {k_graph} in the graph, {k_ref} in the reference")
+    if s_graph != s_ref:
+        reasons.append(f"adaptive from sample {s_graph} in the graph, {s_ref} in the reference")
+    if not (dy <= TRAJECTORY_TOL and du <= TRAJECTORY_TOL):  # also NaN: a missing sample
+        off = ~(
+            (np.abs(graph.y[:n] - reference.y[:n]) <= TRAJECTORY_TOL)
+            & (np.abs(graph.u_applied[:n] - reference.u_applied[:n]) <= TRAJECTORY_TOL)
+        )
         reasons.append(
-            f"y/u differ from sample {first} (max |dy| {max_dy:.3g} g, |du| {max_du:.3g} rad)"
+            f"y/u differ from sample {_first(off)} (max |dy| {dy:.3g} g, |du| {du:.3g} rad)"
         )
     reasons += [
         f"{m}: graph {g[m]!r}, reference {r[m]!r}" for m in METRICS if not _same(g[m], r[m])
     ]
-    return {
-        "graph": {m: g[m] for m in METRICS},
-        "reference": {m: r[m] for m in METRICS},
-        "samples_compared": n,
-        "max_abs_dy": max_dy,
-        "max_abs_du": max_du,
-        "graph_divergence_sample": k_graph,
-        "reference_divergence_sample": k_ref,
-        "agree": not reasons,
-        "disagreement": "; ".join(reasons) or None,
-    }
+    row: dict[str, Any] = {f"graph_{m}": g[m] for m in METRICS}
+    row.update({f"reference_{m}": r[m] for m in METRICS})
+    if seam is not None:
+        m_seam = min(k for k in (k_graph, _divergence_index(seam), point.steps) if k is not None)
+        seam_dy = _max_abs_difference(graph.y[:m_seam], seam.y[:m_seam])
+    else:
+        seam_dy = dy
+    row.update(
+        samples_compared=n,
+        max_abs_dy=dy,
+        max_abs_du=du,
+        seam_max_abs_dy=seam_dy,
+        graph_divergence_sample=k_graph,
+        reference_divergence_sample=k_ref,
+        graph_switch_sample=s_graph,
+        reference_switch_sample=s_ref,
+        agree=not reasons,
+        disagreement="; ".join(reasons) or None,
+    )
+    return row
 
 
 def run_point(
@@ -456,9 +569,10 @@ def run_point(
     """Run ``point`` as the node graph and compare it with the seam (the SITL task).
 
     Runs in the calling process (a Dask worker under :func:`run_sitl`): leases a domain
-    (:func:`flutter_bringup.domains.acquire_domain`), runs the runner with recording under
-    ``output_root/<id>/``, reads the bag (:func:`flutter_analysis.bagdata.load_run`), runs the
-    reference loop and compares (:func:`compare`).
+    (:func:`flutter_bringup.domains.acquire_domain`) for the run and records the nodes' pids
+    in it, runs the runner with recording under ``output_root/<id>/``, reads the bag
+    (:func:`flutter_analysis.bagdata.load_run`), runs the reference loop and compares
+    (:func:`compare`). A run with deadline misses does not agree (lockstep has none).
 
     Parameters
     ----------
@@ -469,7 +583,7 @@ def run_point(
     expect : str, optional
         The batch verdict (``stable``/``diverged``), for the runner's exit status.
     domains, lock_dir : optional
-        The allocator's range and lock directory (defaults: :mod:`flutter_bringup.domains`).
+        The allocator's ids and lock directory (defaults: :mod:`flutter_bringup.domains`).
     domain_seed : int, optional
         Seeds the allocator's first id (tests: every lessee then tries the same id first).
     mapping : callable
@@ -480,7 +594,7 @@ def run_point(
     Returns
     -------
     dict
-        The SITL row (:data:`SITL_SCHEMA`).
+        The SITL row (:data:`SITL_SCHEMA`, without ``selected_as``).
     """
     import random  # noqa: PLC0415
 
@@ -493,12 +607,11 @@ def run_point(
     scenario = load_scenario(find_scenario(plan.base), overrides=plan.overrides)
     root = Path(output_root) / point.id
     root.mkdir(parents=True, exist_ok=True)
-    rng = random.Random(domain_seed) if domain_seed is not None else None
     with acquire_domain(
-        domains or DEFAULT_DOMAINS,
-        lock_dir=Path(lock_dir) if lock_dir is not None else None,
+        DEFAULT_DOMAINS if domains is None else domains,
+        lock_dir=None if lock_dir is None else Path(lock_dir),
         timeout=lease_timeout,
-        rng=rng,
+        rng=None if domain_seed is None else random.Random(domain_seed),
     ) as lease:
         started = time.time()
         result = run_scenario(
@@ -525,53 +638,22 @@ def run_point(
         "exit_status": result.exit_status,
         "verdict": result.verdict.describe(),
     }
-    str_release = None
-    if plan.reference != "seam" and point.release_index is not None:
-        str_release = point.release_index + _RELEASE_LAG
-    reference = reference_trajectory(point, str_release=str_release)
-    seam = reference if str_release is None else reference_trajectory(point)
-    seam_row = trajectory_metrics(seam, point)
+    reference = reference_trajectory(point, str_release=plan.str_release)
+    seam = reference if plan.str_release is None else reference_trajectory(point)
+    row.update({f"seam_{m}": v for m, v in trajectory_metrics(seam, point).items() if m in METRICS})
     if result.failures:
-        return _row(row, None, seam_row, error="; ".join(f.split("\n")[0] for f in result.failures))
+        error = "; ".join(f.split("\n")[0] for f in result.failures)
+        return {**row, "agree": False, "disagreement": f"graph failed: {error}", "error": error}
     data = load_run(result.run_dir)
     k = result.verdict.sample if result.verdict.diverged else None
     graph = graph_trajectory(data, point, divergence_sample=k)
-    comparison = compare(graph, reference, point)
-    if str_release is not None:  # the documented difference, measured against the seam itself
-        ends = (_divergence_index(graph), _divergence_index(seam), point.steps)
-        m = min(x for x in ends if x is not None)
-        comparison["seam_max_abs_dy"] = float(np.nanmax(np.abs(graph.y[:m] - seam.y[:m])))
+    row.update(compare(graph, reference, point, seam=None if seam is reference else seam))
     row["deadline_misses"] = data.deadline_misses
-    if data.deadline_misses and comparison["agree"]:
-        comparison["agree"] = False
-        comparison["disagreement"] = f"{data.deadline_misses} deadline misses in lockstep"
-    return _row(row, comparison, seam_row, error=None)
-
-
-def _row(
-    base: dict[str, Any],
-    comparison: dict[str, Any] | None,
-    seam_row: dict[str, Any],
-    *,
-    error: str | None,
-) -> dict[str, Any]:
-    row = dict(base)
-    nan = math.nan
-    for m in METRICS:
-        row[f"graph_{m}"] = comparison["graph"][m] if comparison else None
-        row[f"reference_{m}"] = comparison["reference"][m] if comparison else None
-        row[f"seam_{m}"] = seam_row[m]
-    c = comparison or {}
-    row["samples_compared"] = c.get("samples_compared", 0)
-    row["graph_divergence_sample"] = c.get("graph_divergence_sample")
-    row["reference_divergence_sample"] = c.get("reference_divergence_sample")
-    row["max_abs_dy"] = c.get("max_abs_dy", nan)
-    row["max_abs_du"] = c.get("max_abs_du", nan)
-    row["seam_max_abs_dy"] = c.get("seam_max_abs_dy", c.get("max_abs_dy", nan))
-    row.setdefault("deadline_misses", None)
-    row["agree"] = bool(c.get("agree", False))
-    row["disagreement"] = c.get("disagreement") if comparison else f"graph failed: {error}"
-    row["error"] = error
+    if data.deadline_misses:
+        row["agree"] = False
+        reasons = [f"{data.deadline_misses} deadline misses in lockstep", row["disagreement"]]
+        row["disagreement"] = "; ".join(r for r in reasons if r)
+    row["error"] = None
     return row
 
 
@@ -601,6 +683,8 @@ SITL_SCHEMA = pa.schema(
         ("samples_compared", pa.int64()),
         ("graph_divergence_sample", pa.int64()),
         ("reference_divergence_sample", pa.int64()),
+        ("graph_switch_sample", pa.int64()),
+        ("reference_switch_sample", pa.int64()),
         ("max_abs_dy", pa.float64()),
         ("max_abs_du", pa.float64()),
         ("seam_max_abs_dy", pa.float64()),
