@@ -565,6 +565,7 @@ def run_point(
     domain_seed: int | None = None,
     mapping: Callable[..., SitlScenario] = scenario_for,
     lease_timeout: float = 600.0,
+    attempts: int = 3,
 ) -> dict[str, Any]:
     """Run ``point`` as the node graph and compare it with the seam (the SITL task).
 
@@ -572,7 +573,7 @@ def run_point(
     (:func:`flutter_bringup.domains.acquire_domain`) for the run and records the nodes' pids
     in it, runs the runner with recording under ``output_root/<id>/``, reads the bag
     (:func:`flutter_analysis.bagdata.load_run`), runs the reference loop and compares
-    (:func:`compare`). A run with deadline misses does not agree (lockstep has none).
+    (:func:`compare`).
 
     Parameters
     ----------
@@ -590,6 +591,9 @@ def run_point(
         ``point, expect=... -> SitlScenario`` (:func:`scenario_for`).
     lease_timeout : float
         Wall time to wait for a free domain [s].
+    attempts : int
+        Graph runs at most: a failed node or an incomplete bag (:func:`_recording_error`) is
+        run again; a disagreement is not (it is deterministic).
 
     Returns
     -------
@@ -607,54 +611,92 @@ def run_point(
     scenario = load_scenario(find_scenario(plan.base), overrides=plan.overrides)
     root = Path(output_root) / point.id
     root.mkdir(parents=True, exist_ok=True)
-    with acquire_domain(
-        DEFAULT_DOMAINS if domains is None else domains,
-        lock_dir=None if lock_dir is None else Path(lock_dir),
-        timeout=lease_timeout,
-        rng=None if domain_seed is None else random.Random(domain_seed),
-    ) as lease:
-        started = time.time()
-        result = run_scenario(
-            scenario,
-            output_root=root,
-            record=True,
-            env=lease.env(),
-            echo=False,
-            on_started=lambda nodes: lease.record(n.process.pid for n in nodes.values()),
-        )
-        ended = time.time()
-    row: dict[str, Any] = {
-        "id": point.id,
-        "controller": point.controller,
-        "plant": point.plant,
-        "seed": point.seed,
-        "reference": plan.reference,
-        "domain_id": lease.domain_id,
-        "host": socket.gethostname(),
-        "worker_pid": os.getpid(),
-        "started": started,
-        "ended": ended,
-        "run_dir": str(result.run_dir),
-        "exit_status": result.exit_status,
-        "verdict": result.verdict.describe(),
-    }
     reference = reference_trajectory(point, str_release=plan.str_release)
     seam = reference if plan.str_release is None else reference_trajectory(point)
-    row.update({f"seam_{m}": v for m, v in trajectory_metrics(seam, point).items() if m in METRICS})
+    seam_metrics = trajectory_metrics(seam, point)
+    for attempt in range(1, attempts + 1):
+        with acquire_domain(
+            DEFAULT_DOMAINS if domains is None else domains,
+            lock_dir=None if lock_dir is None else Path(lock_dir),
+            timeout=lease_timeout,
+            rng=None if domain_seed is None else random.Random(domain_seed),
+        ) as lease:
+            started = time.time()
+            result = run_scenario(
+                scenario,
+                output_root=root,
+                record=True,
+                env=lease.env(),
+                echo=False,
+                on_started=lambda nodes, lease=lease: lease.record(
+                    n.process.pid for n in nodes.values()
+                ),
+            )
+            ended = time.time()
+        row: dict[str, Any] = {
+            "id": point.id,
+            "controller": point.controller,
+            "plant": point.plant,
+            "seed": point.seed,
+            "reference": plan.reference,
+            "domain_id": lease.domain_id,
+            "host": socket.gethostname(),
+            "worker_pid": os.getpid(),
+            "started": started,
+            "ended": ended,
+            "attempts": attempt,
+            "run_dir": str(result.run_dir),
+            "exit_status": result.exit_status,
+            "verdict": result.verdict.describe(),
+            **{f"seam_{m}": seam_metrics[m] for m in METRICS},
+            "error": _graph_error(result, point),
+        }
+        if row["error"] is None:
+            data = load_run(result.run_dir)
+            k = result.verdict.sample if result.verdict.diverged else None
+            row["deadline_misses"] = data.deadline_misses
+            row["error"] = _recording_error(data, point, k)
+            if row["error"] is None:
+                graph = graph_trajectory(data, point, divergence_sample=k)
+                row.update(
+                    compare(graph, reference, point, seam=None if seam is reference else seam)
+                )
+                return row
+        if attempt == attempts:
+            return {**row, "agree": False, "disagreement": f"no usable graph run: {row['error']}"}
+    raise AssertionError("unreachable")  # pragma: no cover
+
+
+def _graph_error(result: Any, point: CampaignPoint) -> str | None:
+    """Why a runner result is no graph run of ``point`` (a failed node), or ``None``."""
     if result.failures:
-        error = "; ".join(f.split("\n")[0] for f in result.failures)
-        return {**row, "agree": False, "disagreement": f"graph failed: {error}", "error": error}
-    data = load_run(result.run_dir)
-    k = result.verdict.sample if result.verdict.diverged else None
-    graph = graph_trajectory(data, point, divergence_sample=k)
-    row.update(compare(graph, reference, point, seam=None if seam is reference else seam))
-    row["deadline_misses"] = data.deadline_misses
+        return "graph failed: " + "; ".join(f.split("\n")[0] for f in result.failures)
+    return None
+
+
+def _recording_error(data: RunData, point: CampaignPoint, divergence: int | None) -> str | None:
+    """Why a bag cannot be compared (samples missing, deadline misses), or ``None``.
+
+    Neither is a property of the point: under load the recorder can fall behind the lockstep
+    plant by more than the 2 s the plant waits for acknowledgements at its exit (seen: 92 of
+    301 sensor samples in the bag at a load average of 6 on 2 cores), and a node stalled for
+    the whole ``lockstep_timeout`` makes the plant hold a command. :func:`run_point` runs the
+    graph again.
+    """
+    n = point.steps if divergence is None else min(point.steps, divergence)
+    recorded = np.zeros(n, dtype=bool)
+    rows = data.sample[(data.sample >= 0) & (data.sample < n)]
+    recorded[rows] = data.recorded[(data.sample >= 0) & (data.sample < n)]
+    answered = np.zeros(n, dtype=bool)
+    answered[rows] = data.answered[(data.sample >= 0) & (data.sample < n)]
+    if not (recorded.all() and answered.all()):
+        return (
+            f"the bag lacks {int(n - recorded.sum())} sensor samples and "
+            f"{int(n - answered.sum())} commands of {n} (the recorder fell behind)"
+        )
     if data.deadline_misses:
-        row["agree"] = False
-        reasons = [f"{data.deadline_misses} deadline misses in lockstep", row["disagreement"]]
-        row["disagreement"] = "; ".join(r for r in reasons if r)
-    row["error"] = None
-    return row
+        return f"{data.deadline_misses} deadline misses in lockstep (a node stalled)"
+    return None
 
 
 _BOOL_METRICS = ("stable", "diverged")
@@ -672,6 +714,7 @@ SITL_SCHEMA = pa.schema(
         ("worker_pid", pa.int64()),
         ("started", pa.float64()),
         ("ended", pa.float64()),
+        ("attempts", pa.int64()),
         ("run_dir", pa.string()),
         ("exit_status", pa.int64()),
         ("verdict", pa.string()),
