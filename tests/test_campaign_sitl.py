@@ -23,6 +23,7 @@ import pytest
 from flutter_analysis.bagdata import load_run
 from flutter_analysis.synth import simulate, write_run
 from flutter_campaign import sitl
+from flutter_campaign.cli import main
 from flutter_campaign.engine import evaluate, open_client
 from flutter_campaign.points import CampaignPoint
 from flutter_campaign.simulate import SIMULATOR
@@ -119,3 +120,35 @@ def test_a_bag_that_lost_samples_is_not_compared(tmp_path: Path) -> None:
     assert sitl.compare(graph, sitl.reference_trajectory(point), point)["agree"]
     lossy = load_run(write_run(tmp_path / "lossy", sim, drop_sequences=frozenset(range(150, 201))))
     assert "lacks 50 sensor samples" in (sitl._recording_error(lossy, point, None) or "")
+
+
+CAMPAIGN = """
+name: sitl-cli
+duration: 2.0
+seeds: [2]
+controllers: [fixed_gain, indirect]
+studies:
+  - name: above-flutter
+    plant: reduced
+    factors:
+      speed_ratio: 1.2
+"""
+
+
+def test_campaign_run_sitl(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    # The batch first; then `--sitl` with nothing left to run: it confirms on the cluster.
+    # indirect has no node: the one runnable point is taken, the other left out with why.
+    file = tmp_path / "c.yaml"
+    file.write_text(CAMPAIGN)
+    out = tmp_path / "results"
+    common = ["run", str(file), "--out", str(out), "--workers", "1", "--no-progress"]
+    assert main([*common, "--dashboard-address", ":0"]) == 0
+    capsys.readouterr()
+    assert main([*common, "--dashboard-address", ":0", "--sitl", "2"]) == 0
+    printed = capsys.readouterr().out
+    assert "nothing to run" in printed
+    assert "sitl: 1 of 1 graph runs agree with the seam" in printed, printed
+    assert "fixed_gain/stable" in printed and "max |dy| 0 g, |du| 0 rad over 200 samples" in printed
+    assert "indirect has no node" in printed
+    rows = pq.read_table(out / sitl.SITL_DIR / "sitl.parquet").to_pylist()
+    assert [(r["controller"], r["agree"]) for r in rows] == [("fixed_gain", True)]

@@ -881,31 +881,35 @@ def run_sitl(
 
 
 def _write(path: Path, table: pa.Table) -> None:
+    """Write ``table`` to ``path`` with the rows of other points already there (atomic)."""
     path.parent.mkdir(parents=True, exist_ok=True)
     if path.exists():
-        old = pq.read_table(path)
         new = set(table.column("id").to_pylist())
-        keep = [i for i, pid in enumerate(old.column("id").to_pylist()) if pid not in new]
-        table = pa.concat_tables([old.take(keep).cast(SITL_SCHEMA), table])
+        kept = [r for r in pq.read_table(path).to_pylist() if r["id"] not in new]
+        table = pa.Table.from_pylist(kept + table.to_pylist(), schema=SITL_SCHEMA)
     tmp = path.with_name(f".{path.name}.tmp")
     pq.write_table(table, tmp)
     tmp.replace(path)  # atomic: a reader sees the old rows or the new ones
 
 
+def _g(value: object) -> str:
+    return "-" if value is None else f"{value:.6g}"
+
+
 def summary(table: pa.Table) -> str:
-    """A few lines: agreement per point and overall."""
+    """A few lines: one per point (verdict, largest differences, rms y) and the count."""
     lines = []
     for r in table.to_pylist():
         state = "agree" if r["agree"] else "DISAGREE"
         if r["error"] is not None:
-            outcome = "failed"
+            outcome = "run failed"
         else:
             outcome = _outcome({"diverged": r["graph_diverged"], "stable": r["graph_stable"]})
         lines.append(
-            f"  {r['id']} {r['selected_as'] or '':<22} {state}: graph {outcome} "
-            f"({r['verdict']}); max |dy| {r['max_abs_dy']:.3g} g, |du| {r['max_abs_du']:.3g} "
-            f"rad over {r['samples_compared']} samples; rms y {r['graph_rms_y']} vs "
-            f"{r['reference_rms_y']} (domain {r['domain_id']}; {r['reference']})"
+            f"  {r['id']} {r['selected_as'] or '':<22} {state}: graph {outcome} (runner: "
+            f"{r['verdict']}); max |dy| {_g(r['max_abs_dy'])} g, |du| {_g(r['max_abs_du'])} rad "
+            f"over {r['samples_compared'] or 0} samples; rms y {_g(r['graph_rms_y'])} vs "
+            f"{_g(r['reference_rms_y'])} g; domain {r['domain_id']}; reference {r['reference']}"
             + ("" if r["agree"] else f"\n      {r['disagreement']}")
         )
     agree = sum(bool(r["agree"]) for r in table.to_pylist())
