@@ -12,8 +12,8 @@ The graph runs go to the campaign's Dask cluster (:func:`run_sitl`: ``client.sub
 :func:`run_point`, which calls the runner in the worker process). Each run leases its own
 ``ROS_DOMAIN_ID`` from the host-wide allocator (:mod:`flutter_bringup.domains`).
 
-This module imports ``flutter_bringup``, ``flutter_analysis`` and ``yaml`` only inside its
-functions: ``flutter_campaign`` stays importable without rclpy for the batch path.
+This module imports ``flutter_bringup`` and ``flutter_analysis`` only inside its functions:
+``flutter_campaign`` stays importable without rclpy for the batch path.
 
 How a point becomes a scenario (:func:`scenario_for`): the base scenario ``constant_speed``
 (reduced plant) or ``full_order_constant`` (full order) with overrides of
@@ -38,8 +38,9 @@ How a point becomes a scenario (:func:`scenario_for`): the base scenario ``const
 
 Refused (:func:`refusal`): ``indirect`` and ``lqg`` (no node implements them), a reduced
 plant whose three parameter errors differ (the plant node takes one ``variation`` for all
-three), a parameter error outside the node's [-0.5, 0.5], and whatever the runner's scenario
-check refuses (its reason is kept).
+three), a parameter error outside the node's [-0.5, 0.5], an adaptive ramp whose switch the
+supervisor would not land on the seam's onset sample (:func:`supervisor_switch_sample`), and
+whatever the runner's scenario check refuses (its reason is kept).
 
 The release. The seam's condition schedule makes the plant's step from ``x_R`` to
 ``x_{R+1}`` the first one with the released wing (``R = release_time / dt``), and the STR
@@ -785,7 +786,8 @@ def select_points(
     another is drawn.
     """
     by_id = {p.id: p for p in points}
-    rows = [r for r in results.to_pylist() if r["id"] in by_id and r["error"] is None]
+    verdicts = results.select(["id", "error", "stable", "diverged"]).to_pylist()
+    rows = [r for r in verdicts if r["id"] in by_id and r["error"] is None]
     refused: Counter[str] = Counter()
     classes: dict[tuple[str, str], list[CampaignPoint]] = {}
     for r in sorted(rows, key=lambda r: r["id"]):
@@ -855,7 +857,7 @@ def run_sitl(
     )
     if not selection.points:
         raise SitlError(f"no campaign point can run as the node graph ({selection.refused})")
-    verdicts = {r["id"]: r for r in results.to_pylist()}
+    diverged = dict(zip(*results.select(["id", "diverged"]).to_pydict().values(), strict=True))
     out = Path(results_dir) / SITL_DIR
     runs = out / "runs"
     futures = [
@@ -863,7 +865,7 @@ def run_sitl(
             run_point,
             p,
             output_root=str(runs),
-            expect="diverged" if verdicts[p.id]["diverged"] else "stable",
+            expect="diverged" if diverged[p.id] else "stable",
             key=f"sitl-{p.id}-{time.time_ns()}",
             pure=False,
             **task_options,
