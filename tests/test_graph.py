@@ -15,7 +15,7 @@ import numpy as np
 import pytest
 from graph_harness import GraphRun, run_graph
 from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
-from rcl_interfaces.srv import SetParameters
+from rcl_interfaces.srv import GetParameters, SetParameters
 from ros_isolation import isolated_env, next_domain_id
 
 from flutter_bringup.scenario import find_scenario, load_scenario
@@ -161,14 +161,39 @@ def test_stores_release_starts_beta_schedule(
 def test_ramp_switches_to_adaptive_at_flutter_speed(
     ros_domain: int, ros_env: dict, tmp_path: Path
 ) -> None:
+    mode_parameter: list[str] = []
+
+    def ask_mode(nodes: dict[str, NodeProcess], node: Node, seen: dict) -> None:
+        """Once the STR commands in ADAPTIVE (switched by service), read its mode parameter."""
+
+        def worker() -> None:
+            deadline = time.monotonic() + 60.0
+            while time.monotonic() < deadline and not any(
+                c.mode == AileronCommand.MODE_ADAPTIVE for c in seen.get('aileron_command', [])
+            ):
+                time.sleep(0.02)
+            client = node.create_client(GetParameters, '/flutter/str/get_parameters')
+            if not client.wait_for_service(timeout_sec=10.0):
+                return
+            future = client.call_async(GetParameters.Request(names=['mode']))
+            while not future.done() and time.monotonic() < deadline:
+                time.sleep(0.01)
+            if future.done():
+                mode_parameter.append(future.result().values[0].string_value)
+
+        threading.Thread(target=worker, daemon=True).start()
+
     run = run_graph(
         'speed_ramp',
         domain_id=ros_domain,
         env=ros_env,
         output_root=tmp_path,
+        on_started=ask_mode,
         overrides={'duration': 14.0},
     )
     assert run.result.ok, run.result.failures
+    # The supervisor switched the STR by service: the mode parameter must say so too.
+    assert mode_parameter == ['adaptive'], mode_parameter
     commands = sorted(run.of('aileron_command'), key=lambda c: c.sample_sequence)
     adaptive = [c.sample_sequence for c in commands if c.mode == AileronCommand.MODE_ADAPTIVE]
     assert adaptive, 'never switched to adaptive'
