@@ -19,7 +19,6 @@ Usage::
 from __future__ import annotations
 
 import argparse
-import importlib
 import sys
 import time
 from dataclasses import dataclass, field
@@ -41,7 +40,8 @@ from rosgraph_msgs.msg import Clock
 from flutter_node_common.graph import CLOCK_TOPIC, qos_for
 
 from .bagfiles import locate
-from .errors import InvalidBagError, RecorderError, UnknownTopicError, UnknownTypeError
+from .errors import InvalidBagError, RecorderError, UnknownTopicError
+from .message_types import message_class
 from .qos import from_bag_qos
 
 if TYPE_CHECKING:
@@ -61,15 +61,6 @@ def playback_offset_s(stamp_ns: int, first_ns: int, rate: float | None) -> float
     if rate is None:
         return 0.0
     return max(0, stamp_ns - first_ns) / 1e9 / rate
-
-
-def _message_class(msgtype: str) -> type:
-    package, _, name = msgtype.split('/')
-    try:
-        return getattr(importlib.import_module(f'{package}.msg'), name)
-    except (ImportError, AttributeError) as err:
-        msg = f'message type {msgtype} is not importable (is its package built and sourced?)'
-        raise UnknownTypeError(msg) from err
 
 
 @dataclass
@@ -148,7 +139,7 @@ class BagPlayer(Node):
             if keep_all:
                 qos.history = HistoryPolicy.KEEP_ALL
             self._topic_pubs[connection.topic] = self.create_publisher(
-                _message_class(connection.msgtype), connection.topic, qos
+                message_class(connection.msgtype), connection.topic, qos
             )
         self._clock_pub = (
             self.create_publisher(Clock, CLOCK_TOPIC.name, qos_for(CLOCK_TOPIC)) if clock else None

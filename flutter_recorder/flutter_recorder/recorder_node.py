@@ -23,7 +23,6 @@ Parameters:
 from __future__ import annotations
 
 import faulthandler
-import importlib
 import signal
 import sys
 import time
@@ -43,8 +42,9 @@ from rclpy.signals import SignalHandlerOptions
 from flutter_node_common.graph import MODAL_SENSOR, TOPICS, TopicSpec, qos_for
 from flutter_node_common.runtime import StopRequest, tear_down
 
-from .errors import BagWriteError, RecorderError, UnknownTopicError, UnknownTypeError
+from .errors import BagWriteError, RecorderError, UnknownTopicError
 from .loss import LossReport
+from .message_types import message_class
 from .qos import to_bag_qos
 from .session import LOSS_KEY, LOSS_RECORD, SESSION_RECORD, parse_key_values, session_data
 from .typestore import build_typestore, msg_schema
@@ -192,7 +192,7 @@ class RecorderNode(Node):
         # Everything that can fail on a bad type is resolved before the bag is created.
         typestore = build_typestore()
         plan = [
-            (spec, name, msg_schema(typestore, spec.msg_type), _message_class(spec.msg_type))
+            (spec, name, msg_schema(typestore, spec.msg_type), message_class(spec.msg_type))
             for spec, name in selection
         ]
 
@@ -351,21 +351,6 @@ class RecorderNode(Node):
             raise
         finally:
             super().destroy_node()
-
-
-def _message_class(msgtype: str) -> type:
-    """Import the Python class of ``pkg/msg/Name``.
-
-    Raises:
-        UnknownTypeError: The interface package is not built or not sourced.
-
-    """
-    package, _, name = msgtype.split('/')
-    try:
-        return getattr(importlib.import_module(f'{package}.msg'), name)
-    except (ImportError, AttributeError) as err:
-        msg = f'message type {msgtype} is not importable (is its package built and sourced?)'
-        raise UnknownTypeError(msg) from err
 
 
 def _drain(executor: SingleThreadedExecutor, node: RecorderNode) -> None:
