@@ -12,7 +12,6 @@ Parameters:
         name (``/flutter/modal_sensor``); empty = every topic of the graph.
     chunk_size (int, bytes): close a chunk when it exceeds this size. Default 32 KiB.
     flush_period (double, s): close the open chunk at least this often. Default 1.0.
-    queue_depth (int): subscription history depth, at least the graph's. Default 1000.
     compression (string): chunk compression, ``none`` | ``zstd`` | ``lz4``. Default none.
     metadata (string[]): ``key=value`` pairs stored as bag custom data (``user.<key>``).
     scenario_file (string): scenario file whose text is stored in the bag. Default none.
@@ -36,7 +35,7 @@ from rclpy.exceptions import ParameterUninitializedException
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
-from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.qos import HistoryPolicy, QoSProfile
 from rclpy.signals import SignalHandlerOptions
 
 from flutter_node_common.graph import MODAL_SENSOR, TOPICS, TopicSpec, qos_for
@@ -55,10 +54,9 @@ if TYPE_CHECKING:
 
     from .writer import Connection
 
-__all__ = ['RecorderNode', 'main', 'select_topics']
+__all__ = ['RecorderNode', 'main', 'select_topics', 'subscription_qos']
 
 _ERROR_LOG_PERIOD_S = 5.0
-DEFAULT_QUEUE_DEPTH = 1000
 DRAIN_QUIET_S = 0.3  # nothing new for this long at the end: the readers are empty
 DRAIN_MAX_S = 5.0
 _PARAMETERS = (
@@ -66,7 +64,6 @@ _PARAMETERS = (
     'topics',
     'chunk_size',
     'flush_period',
-    'queue_depth',
     'compression',
     'metadata',
     'scenario_file',
@@ -103,6 +100,34 @@ def select_topics(
     return chosen
 
 
+def subscription_qos(spec: TopicSpec) -> QoSProfile:
+    """Return the QoS the recorder subscribes to ``spec`` with.
+
+    The graph's reliability and durability, so that it matches every publisher and a
+    TRANSIENT_LOCAL topic hands it the current state when it joins late, with KEEP_ALL
+    history. History plays no part in matching. A reliable KEEP_ALL reader does not
+    acknowledge what it has not taken yet, so a writer keeps it and resends it instead of a
+    full reader queue dropping it: a backlog in the recorder slows the writers down and loses
+    nothing.
+
+    Parameters
+    ----------
+    spec : TopicSpec
+        A topic of the graph.
+
+    Returns
+    -------
+    QoSProfile
+        The subscription's profile.
+    """
+    qos = qos_for(spec)
+    return QoSProfile(
+        history=HistoryPolicy.KEEP_ALL,
+        reliability=qos.reliability,
+        durability=qos.durability,
+    )
+
+
 class RecorderNode(Node):
     """Record the graph's topics into a rosbag2 (v9, MCAP) bag."""
 
@@ -136,15 +161,6 @@ class RecorderNode(Node):
             ParameterDescriptor(
                 description='close the open chunk at least this often [s]',
                 floating_point_range=[FloatingPointRange(from_value=0.05, to_value=10.0)],
-                **read_only,
-            ),
-        )
-        self.declare_parameter(
-            'queue_depth',
-            DEFAULT_QUEUE_DEPTH,
-            ParameterDescriptor(
-                description='subscription history depth (at least the graph QoS depth)',
-                integer_range=[IntegerRange(from_value=1, to_value=100_000, step=1)],
                 **read_only,
             ),
         )
@@ -209,14 +225,13 @@ class RecorderNode(Node):
         for key, value in session.items():
             self._writer.set_custom_data(key, value)
         self._writer.add_metadata(SESSION_RECORD, session)
-        depth = int(self.get_parameter('queue_depth').value)
         for spec, name, schema, msg_class in plan:
             connection = self._writer.add_connection(name, schema, [to_bag_qos(qos_for(spec))])
             self.create_subscription(
                 msg_class,
                 name,
                 self._make_callback(connection, is_sensor=spec == MODAL_SENSOR),
-                self._subscription_qos(spec, depth),
+                subscription_qos(spec),
                 raw=True,
             )
         self._writer.flush()
@@ -254,29 +269,6 @@ class RecorderNode(Node):
 
     def _parameter_names(self) -> list[str]:
         return [*_PARAMETERS, 'use_sim_time']
-
-    @staticmethod
-    def _subscription_qos(spec: TopicSpec, depth: int) -> QoSProfile:
-        """The graph's QoS, with a history that never drops what a reliable writer sends.
-
-        History does not affect matching. A reliable KEEP_ALL reader does not acknowledge
-        what it has no room for, so the writer (KEEP_ALL in the graph) resends it instead of
-        the reader dropping it; for best-effort topics a deep KEEP_LAST queue is the best
-        that can be done.
-        """
-        qos = qos_for(spec)
-        if qos.reliability is ReliabilityPolicy.RELIABLE:
-            return QoSProfile(
-                history=HistoryPolicy.KEEP_ALL,
-                reliability=qos.reliability,
-                durability=qos.durability,
-            )
-        return QoSProfile(
-            history=HistoryPolicy.KEEP_LAST,
-            depth=max(qos.depth, depth),
-            reliability=qos.reliability,
-            durability=qos.durability,
-        )
 
     # -- recording -----------------------------------------------------------------------
     def _make_callback(self, connection: Connection, *, is_sensor: bool) -> Callable[[bytes], None]:

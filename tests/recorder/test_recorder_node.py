@@ -10,10 +10,11 @@ import rclpy
 from rclpy.context import Context
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.parameter import Parameter
+from rclpy.qos import HistoryPolicy
 from rosbags.highlevel import AnyReader
 
 from flutter_msgs.msg import ModalSensorSample
-from flutter_node_common.graph import MODAL_SENSOR, qos_for
+from flutter_node_common.graph import MODAL_SENSOR, TOPICS, qos_for
 from flutter_recorder.errors import BagExistsError, UnknownTopicError
 from flutter_recorder.recorder_node import RecorderNode
 
@@ -87,3 +88,29 @@ def test_parameter_errors(context: Context, tmp_path: Path) -> None:
     (tmp_path / 'b').mkdir()
     with pytest.raises(BagExistsError):
         _recorder(context, tmp_path / 'b')
+
+
+@pytest.mark.timeout(30)
+def test_every_subscription_keeps_all_with_the_graphs_reliability(
+    context: Context, tmp_path: Path
+) -> None:
+    """KEEP_ALL on every topic: a reliable writer resends what the recorder has not taken yet.
+
+    There is no depth to tune: ``queue_depth`` is gone, since it could only have acted on
+    best-effort topics and the graph has none.
+    """
+    recorder = _recorder(context, tmp_path / 'bag')
+    try:
+        assert not recorder.has_parameter('queue_depth')
+        by_topic = {sub.topic_name: sub.qos_profile for sub in recorder.subscriptions}
+        assert len(by_topic) == len(TOPICS)
+        for spec in TOPICS:
+            profile = by_topic[recorder.resolve_topic_name(spec.name)]
+            graph = qos_for(spec)
+            assert profile.history is HistoryPolicy.KEEP_ALL, spec.name
+            assert (profile.reliability, profile.durability) == (
+                graph.reliability,
+                graph.durability,
+            ), spec.name
+    finally:
+        recorder.destroy_node()
