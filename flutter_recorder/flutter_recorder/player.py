@@ -2,10 +2,11 @@
 
 Messages are published as the recorded CDR bytes (rclpy's ``Publisher.publish`` accepts
 ``bytes`` and hands them to ``rcl_publish_serialized_message``), each topic with the QoS that
-was recorded as offered. Timing follows the recorded receive timestamps scaled by ``--rate``,
-or no timing at all with ``--fast``. With ``--fast`` the publishers use KEEP_ALL history,
-so a reliable writer waits for its readers' acknowledgements instead of overwriting samples a
-reader has not received (with the recorded KEEP_LAST depth a burst would drop silently).
+was recorded as offered. Timing follows the recorded log times (receive times, or flight time
+for a lockstep bag) scaled by ``--rate``, or no timing at all with ``--fast``. With ``--fast``
+the publishers use KEEP_ALL history, so a reliable writer waits for its readers'
+acknowledgements instead of overwriting samples a reader has not received (with a recorded
+KEEP_LAST depth a burst would drop silently).
 With ``--clock`` the player also publishes ``rosgraph_msgs/Clock`` on ``/clock`` carrying
 each message's bag timestamp (and does not replay a recorded ``/clock``), so nodes with
 ``use_sim_time`` follow the bag.

@@ -6,6 +6,10 @@ The open chunk is flushed every ``flush_period`` seconds and whenever it exceeds
 ``chunk_size`` bytes, which bounds what a SIGKILL loses. On SIGINT or SIGTERM it writes what
 its readers still hold, then finishes the bag. The node publishes nothing.
 
+Each message is logged at its receive time on the system clock or, under ``use_sim_time``, at
+the simulated time (:mod:`flutter_recorder.logtime`); its MCAP publish time is the writer's
+send time on the system clock either way.
+
 Parameters:
     bag_path (string): output bag folder; must not exist. Default ``rosbag2_<UTC time>``.
     topics (string[]): graph topics to record, by graph name (``modal_sensor``) or resolved
@@ -25,7 +29,7 @@ import faulthandler
 import signal
 import sys
 import time
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import rclpy
 import yaml
@@ -38,10 +42,11 @@ from rclpy.parameter import Parameter
 from rclpy.qos import HistoryPolicy, QoSProfile
 from rclpy.signals import SignalHandlerOptions
 
-from flutter_node_common.graph import MODAL_SENSOR, TOPICS, TopicSpec, qos_for
+from flutter_node_common.graph import CLOCK_TOPIC, MODAL_SENSOR, TOPICS, TopicSpec, qos_for
 from flutter_node_common.runtime import StopRequest, tear_down
 
 from .errors import BagWriteError, RecorderError, UnknownTopicError
+from .logtime import RECEIVE_TIME, SIM_TIME, SimTimeLog, starts_with_stamp
 from .loss import LossReport
 from .message_types import message_class
 from .qos import to_bag_qos
@@ -198,12 +203,15 @@ class RecorderNode(Node):
             msg = f'compression must be none, zstd or lz4, not {compression_name!r}'
             raise RecorderError(msg) from None
         selection = select_topics(self._str_array('topics'), self.resolve_topic_name)
+        # Read once: the time base of a bag does not change while it is recorded.
+        sim_time = bool(self.get_parameter('use_sim_time').value)
         session = session_data(
             parameters=self._parameter_values(),
             user=parse_key_values(self._str_array('metadata')),
             scenario_file=self._str('scenario_file'),
             scenario_text=self._str('scenario_text'),
             software_version=self._str('software_version'),
+            timestamps=SIM_TIME if sim_time else RECEIVE_TIME,
         )
         # Everything that can fail on a bad type is resolved before the bag is created.
         typestore = build_typestore()
@@ -216,6 +224,19 @@ class RecorderNode(Node):
         self._last_error_log = 0.0
         sensor_name = next((name for spec, name in selection if spec == MODAL_SENSOR), '')
         self._loss = LossReport(sensor_topic=sensor_name)
+        self._sim_log = (
+            SimTimeLog(
+                stamped_topics={
+                    name for spec, name in selection if starts_with_stamp(typestore, spec.msg_type)
+                },
+                clock_topics={
+                    name for spec, name in selection if spec in {MODAL_SENSOR, CLOCK_TOPIC}
+                },
+                ros_now_ns=lambda: self.get_clock().now().nanoseconds,
+            )
+            if sim_time
+            else None
+        )
         self._writer = BagWriter(
             bag_path,
             chunk_size=int(self.get_parameter('chunk_size').value),
@@ -271,21 +292,25 @@ class RecorderNode(Node):
         return [*_PARAMETERS, 'use_sim_time']
 
     # -- recording -----------------------------------------------------------------------
-    def _make_callback(self, connection: Connection, *, is_sensor: bool) -> Callable[[bytes], None]:
-        writer, loss = self._writer, self._loss
+    def _make_callback(
+        self, connection: Connection, *, is_sensor: bool
+    ) -> Callable[[bytes, dict[str, Any]], None]:
+        writer, loss, sim_log = self._writer, self._loss, self._sim_log
         topic = connection.topic
 
-        def on_message(data: bytes) -> None:
-            # Receive time on the system clock, also under use_sim_time (as `ros2 bag
-            # record` by default): header stamps carry the sim time.
-            stamp = time.time_ns()
+        def on_message(data: bytes, info: dict[str, Any]) -> None:
+            # DDS's reception and source timestamps (system clock); the callback's own time
+            # where the RMW gives none.
+            received = int(info.get('received_timestamp') or 0) or time.time_ns()
+            sent = int(info.get('source_timestamp') or 0) or received
+            log_time = received if sim_log is None else sim_log.log_time(topic, data)
             try:
-                writer.write(connection, stamp, data)
+                writer.write(connection, log_time, data, publish_ns=sent)
             except BagWriteError as err:
                 loss.write_failed(topic)
                 self._log_error(f'message on {topic} not written: {err}')
             if is_sensor:
-                loss.observe_sensor(data, stamp)
+                loss.observe_sensor(data, received)
 
         return on_message
 

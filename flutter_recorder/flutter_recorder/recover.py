@@ -124,7 +124,9 @@ class _Rebuilder:
             connection = self.channels.get(record.channel_id)
             if connection is None:
                 return  # message of a channel whose record was lost: cannot be described
-            self.writer.write(connection, record.log_time, record.data)
+            self.writer.write(
+                connection, record.log_time, record.data, publish_ns=record.publish_time
+            )
             if record.channel_id == self.sensor_channel:
                 self.loss.observe_sensor(record.data, record.log_time)
         elif isinstance(record, Metadata):

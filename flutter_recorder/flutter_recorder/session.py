@@ -24,6 +24,7 @@ __all__ = [
     'LOSS_KEY',
     'LOSS_RECORD',
     'SESSION_RECORD',
+    'TIMESTAMPS_KEY',
     'parse_key_values',
     'session_data',
     'software_versions',
@@ -32,6 +33,7 @@ __all__ = [
 SESSION_RECORD = 'flutter_recorder.session'
 LOSS_RECORD = 'flutter_recorder.loss_report'
 LOSS_KEY = 'recorder.loss_report'
+TIMESTAMPS_KEY = 'recorder.timestamps'
 
 #: Reported name -> installed distribution whose version is stored with the bag.
 _DISTRIBUTIONS = {
@@ -82,6 +84,7 @@ def session_data(
     scenario_file: str = '',
     scenario_text: str = '',
     software_version: str = '',
+    timestamps: str = '',
 ) -> dict[str, str]:
     """Return the session metadata as string pairs.
 
@@ -92,6 +95,8 @@ def session_data(
         scenario_text: Scenario text given directly (the scenario runner passes it); it
             takes precedence over the file's text.
         software_version: Version of the software under test (e.g. a git revision).
+        timestamps: How the bag's log and publish times are to be read, stored as
+            ``recorder.timestamps`` (``''``: not stored).
 
     Raises:
         RecorderError: The scenario file cannot be read.
@@ -103,6 +108,8 @@ def session_data(
     }
     if software_version:
         data['software.version'] = software_version
+    if timestamps:
+        data[TIMESTAMPS_KEY] = timestamps
     if scenario_file:
         path = Path(scenario_file)
         try:

@@ -218,8 +218,21 @@ class BagWriter:
         self._counts[channel_id] = 0
         return connection
 
-    def write(self, connection: Connection, timestamp_ns: int, data: bytes | memoryview) -> None:
-        """Write one serialized (CDR) message received at ``timestamp_ns``.
+    def write(
+        self,
+        connection: Connection,
+        timestamp_ns: int,
+        data: bytes | memoryview,
+        *,
+        publish_ns: int | None = None,
+    ) -> None:
+        """Write one serialized (CDR) message.
+
+        Args:
+            connection: Its connection.
+            timestamp_ns: The log time (bag time) [ns]; rosbags and ``ros2 bag`` read this.
+            data: The CDR bytes.
+            publish_ns: The MCAP publish time [ns]; default the log time.
 
         Raises:
             BagWriteError: Bag not open, unknown connection, or the write failed.
@@ -233,7 +246,7 @@ class BagWriter:
             writer.add_message(
                 channel_id=connection.channel_id,
                 log_time=timestamp_ns,
-                publish_time=timestamp_ns,
+                publish_time=timestamp_ns if publish_ns is None else publish_ns,
                 data=bytes(data),
                 sequence=self._counts[connection.channel_id],
             )

@@ -18,6 +18,7 @@ if TYPE_CHECKING:
 
     from rosbags.typesys.store import Typestore
 
+PUBLISH_LEAD_NS = 400_000
 T0_NS = 1_700_000_000_000_000_000
 SENSOR_TOPIC = '/flutter/modal_sensor'
 COMMAND_TOPIC = '/flutter/aileron_command'
@@ -74,8 +75,9 @@ def write_bag(
     )
     for i, seq in enumerate(seqs):
         stamp = T0_NS + i * period
-        writer.write(sensor, stamp, sensor_bytes(seq))
-        writer.write(command, stamp + 1000, command_bytes(seq))
+        # publish time: a send time apart from the log time, as the recorder writes it
+        writer.write(sensor, stamp, sensor_bytes(seq), publish_ns=stamp - PUBLISH_LEAD_NS)
+        writer.write(command, stamp + 1000, command_bytes(seq), publish_ns=stamp)
         if flush_every and (i + 1) % flush_every == 0:
             writer.flush()
     if close:

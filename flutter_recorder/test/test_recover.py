@@ -7,7 +7,8 @@ from typing import TYPE_CHECKING
 
 import pytest
 import yaml
-from recorder_testutil import SENSOR_TOPIC, write_bag
+from mcap.reader import make_reader
+from recorder_testutil import PUBLISH_LEAD_NS, SENSOR_TOPIC, T0_NS, write_bag
 from rosbags.highlevel import AnyReader
 
 from flutter_recorder import recover
@@ -67,6 +68,10 @@ def test_recovers_everything_flushed(tmp_path: Path, killed_mcap: bytes) -> None
     assert (folder / 'bag.mcap.orig').read_bytes() == killed_mcap  # original kept untouched
     assert is_healthy(folder)
     assert _sensor_sequences(folder) == list(range(SAMPLES))
+    with (folder / 'bag.mcap').open('rb') as stream:  # publish times kept, not the log time
+        times = [(m.log_time, m.publish_time) for _, _, m in make_reader(stream).iter_messages()]
+    assert times[0] == (T0_NS, T0_NS - PUBLISH_LEAD_NS)
+    assert all(log != publish for log, publish in times)
     info = yaml.safe_load((folder / 'metadata.yaml').read_text())['rosbag2_bagfile_information']
     assert info['message_count'] == 2 * SAMPLES
     assert info['custom_data']['user.test'] == 'synthetic'

@@ -127,3 +127,20 @@ def test_flush_makes_data_durable(tmp_path: Path, typestore: Typestore) -> None:
         pass
     assert messages == 200
     writer.close()
+
+
+def test_publish_time_is_written_apart_from_the_log_time(
+    tmp_path: Path, typestore: Typestore
+) -> None:
+    """Under use_sim_time the log time is simulated, the publish time the wall-clock send."""
+    bag = tmp_path / 'bag'
+    with BagWriter(bag) as writer:
+        conn = writer.add_connection(SENSOR_TOPIC, msg_schema(typestore, SENSOR_TYPE))
+        writer.write(conn, 10_000_000, sensor_bytes(1), publish_ns=T0_NS + 5)
+        writer.write(conn, 20_000_000, sensor_bytes(2))  # default: the log time
+        assert writer.time_range == (10_000_000, 20_000_000)
+    with (bag / 'bag.mcap').open('rb') as stream:
+        times = [(m.log_time, m.publish_time) for _, _, m in make_reader(stream).iter_messages()]
+    assert times == [(10_000_000, T0_NS + 5), (20_000_000, 20_000_000)]
+    with AnyReader([bag]) as reader:
+        assert [t for _, t, _ in reader.messages()] == [10_000_000, 20_000_000]

@@ -105,7 +105,8 @@ def test_record_close_and_read_back(
 @pytest.mark.timeout(60)
 def test_sigkill_then_recover(tmp_path: Path, ros_env: dict[str, str]) -> None:
     bag = tmp_path / 'bag'
-    # use_sim_time without any /clock: the flush timer and the log times must not depend on it.
+    # use_sim_time without any /clock: the flush timer must not depend on it, and the log
+    # times are the messages' stamps (here the test publisher's system clock).
     recorder = start_recorder(bag, ros_env, tmp_path, 'use_sim_time:=true')
     report = tmp_path / 'publisher.json'
     publisher = Proc(
