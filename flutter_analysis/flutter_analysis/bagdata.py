@@ -25,6 +25,8 @@ from rosbags.highlevel import AnyReader, AnyReaderError
 from rosbags.rosbag2 import ReaderError
 from rosbags.serde import SerdeError
 
+from flutter_core.str_parameters import MODE_NAMES as PARAMETER_MODE_NAMES
+from flutter_recorder.loss import SequenceGap
 from flutter_recorder.typestore import build_typestore
 
 from ._cdr import decode_columns
@@ -37,7 +39,7 @@ if TYPE_CHECKING:
     from rosbags.typesys.store import Typestore
 
 __all__ = [
-    'MODE_NAMES',
+    'MODE_LABELS',
     'STRUCTURE_FIELDS',
     'Event',
     'RunData',
@@ -57,8 +59,12 @@ SUPERVISOR = 'flutter_msgs/msg/SupervisorEvent'
 STRUCTURE = 'flutter_msgs/msg/StructuralState'
 _WANTED = (SENSOR, COMMAND, STATE, CONDITION, STATUS, RELEASE, SUPERVISOR, STRUCTURE)
 
-#: ``AileronCommand.mode`` / ``StrState.mode`` values.
-MODE_NAMES: dict[int, str] = {0: 'open loop', 1: 'fixed gain', 2: 'adaptive'}
+#: Label of each ``AileronCommand.mode`` / ``StrState.mode`` value (the values of
+#: ``flutter_core.selftuner.ControllerMode``): the STR's ``mode`` parameter value that selects
+#: it (``flutter_core.str_parameters.MODE_NAMES``), with a space for the underscore.
+MODE_LABELS: dict[int, str] = {
+    mode.value: name.replace('_', ' ') for name, mode in PARAMETER_MODE_NAMES.items()
+}
 _DEFAULT_DT = 0.01
 _NO_STATE = -2
 
@@ -69,13 +75,6 @@ class Event(NamedTuple):
     sample: int
     kind: str  # 'mode_switch' or 'stores_release'
     detail: str
-
-
-class SequenceGap(NamedTuple):
-    """Sensor samples missing from the bag: ``count`` indices from ``first``."""
-
-    first: int
-    count: int
 
 
 class StructuralData(NamedTuple):
@@ -132,7 +131,8 @@ class RunData:
     events : tuple of Event
         Mode switches and stores releases, by sample.
     sequence_gaps : tuple of SequenceGap
-        Sensor samples missing from the bag.
+        Sensor samples missing from the bag (``flutter_recorder.loss.SequenceGap``, the class
+        the recorder's loss report uses).
     deadline_misses, late_commands, rejected_samples : int
         Plant-side deadline misses and late commands, STR-side dropped samples (final counts).
     str_parameters : dict
@@ -315,7 +315,7 @@ def _events(
         m = mode[rows]
         change = np.flatnonzero(np.diff(m) != 0) + 1
         for k in change:
-            old, new = MODE_NAMES.get(int(m[k - 1]), '?'), MODE_NAMES.get(int(m[k]), '?')
+            old, new = MODE_LABELS.get(int(m[k - 1]), '?'), MODE_LABELS.get(int(m[k]), '?')
             events.append(Event(int(rows[k]) + first, 'mode_switch', f'{old} -> {new}'))
     # The STR's view: the schedule's p restarts at the first step after start_stores_release.
     release_rows = release_restarts(ssr)

@@ -35,8 +35,9 @@ import numpy as np
 from flutter_core.errors import FlutterCoreError
 from flutter_core.gmv import GmvDesign
 from flutter_core.models import ArmaxModel, NoiseIntensities, innovation_model
+from flutter_core.selftuner import ControllerMode
 
-from .bagdata import MODE_NAMES
+from .bagdata import MODE_LABELS
 from .errors import AnalysisError
 from .strparams import config_from_parameters
 
@@ -55,7 +56,7 @@ __all__ = [
     'known_parameter_optimum',
 ]
 
-ADAPTIVE = 2
+ADAPTIVE = ControllerMode.ADAPTIVE.value
 
 
 @dataclass(frozen=True)
@@ -380,7 +381,7 @@ def compute_metrics(
                 stop_sample=int(data.sample[r1 - 1]) + 1,
                 t_start=float(data.t[r0]),
                 t_stop=float(data.t[r1 - 1] + dt),
-                mode=_label(data.mode[sl], MODE_NAMES),
+                mode=_label(data.mode[sl], MODE_LABELS),
                 stores=_label(data.stores[sl], {0: 'carried', 1: 'released'}),
                 speed_ratio_min=float(speed.min()) if speed.size else math.nan,
                 speed_ratio_max=float(speed.max()) if speed.size else math.nan,
@@ -418,7 +419,7 @@ def compute_metrics(
 
     convergence: list[ConvergenceMetrics] = []
     for p in phases:
-        if p.mode != MODE_NAMES[ADAPTIVE]:
+        if p.mode != MODE_LABELS[ADAPTIVE]:
             continue
         r0, r1 = data.row(p.start_sample), data.row(p.stop_sample - 1) + 1
         th = data.theta[r0:r1]

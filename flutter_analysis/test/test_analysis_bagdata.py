@@ -9,10 +9,13 @@ import numpy as np
 import pytest
 from rosbags.rosbag2 import StoragePlugin, Writer
 
-from flutter_analysis.bagdata import load_run, release_restarts
+from flutter_analysis.bagdata import MODE_LABELS, load_run, release_restarts
 from flutter_analysis.errors import AnalysisError
 from flutter_analysis.synth import simulate, write_run
 from flutter_core.flight import ramp_speed_ratio
+from flutter_core.selftuner import ControllerMode
+from flutter_core.str_parameters import MODE_NAMES as PARAMETER_MODE_NAMES
+from flutter_recorder.loss import SequenceGap
 
 
 def test_arrays_match_the_simulation(adaptive_run) -> None:
@@ -66,6 +69,23 @@ def test_dropped_and_lost_samples(faulty_run, adaptive_run, tmp_path: Path, stor
     )
     gaps = load_run(lossy).sequence_gaps
     assert [(g.first, g.count) for g in gaps] == [(500, 3), (900, 1)]
+    # The recorder's class: the same gap reads the same in a loss report.
+    assert all(type(g) is SequenceGap for g in gaps)
+    assert [(g.after, g.before, g.missing) for g in gaps] == [(499, 503, 3), (899, 901, 1)]
+
+
+def test_mode_labels_follow_the_core_and_the_message(store) -> None:
+    """One mode vocabulary: ControllerMode values = AileronCommand.MODE_*, parameter names."""
+    command = store.types['flutter_msgs/msg/AileronCommand']
+    labels = dict(MODE_LABELS)
+    assert labels == {
+        ControllerMode.OPEN_LOOP.value: 'open loop',
+        ControllerMode.FIXED_GAIN.value: 'fixed gain',
+        ControllerMode.ADAPTIVE.value: 'adaptive',
+    }
+    for name, mode in PARAMETER_MODE_NAMES.items():
+        assert getattr(command, f'MODE_{mode.name}') == mode.value
+        assert MODE_LABELS[mode.value] == name.replace('_', ' ')
 
 
 def test_release_restarts_both_conventions() -> None:

@@ -16,7 +16,7 @@ from __future__ import annotations
 
 import struct
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, NamedTuple
 
 from .errors import InvalidBagError
 
@@ -54,18 +54,35 @@ def modal_sensor_sequence(data: bytes | memoryview) -> int:
     return int(sequence)
 
 
-@dataclass(frozen=True)
-class SequenceGap:
-    """Samples missing between two received ones: ``after`` was followed by ``before``."""
+class SequenceGap(NamedTuple):
+    """Samples missing from a sequence: ``count`` consecutive indices from ``first``.
 
-    after: int
-    before: int
-    receive_ns: int
+    One class for the recorder (gaps it saw arrive, :class:`SequenceTracker`) and the
+    analysis (sensor samples missing from a bag, ``flutter_analysis.RunData.sequence_gaps``).
+    """
+
+    first: int
+    count: int
+
+    @classmethod
+    def between(cls, after: int, before: int) -> SequenceGap:
+        """The gap between two present indices ``after < before``."""
+        return cls(after + 1, before - after - 1)
+
+    @property
+    def after(self) -> int:
+        """The index before the gap."""
+        return self.first - 1
+
+    @property
+    def before(self) -> int:
+        """The index after the gap."""
+        return self.first + self.count
 
     @property
     def missing(self) -> int:
-        """Number of samples missing in this gap."""
-        return self.before - self.after - 1
+        """Number of samples missing in this gap (``count``)."""
+        return self.count
 
 
 @dataclass
@@ -81,7 +98,7 @@ class SequenceTracker:
     gaps: list[SequenceGap] = field(default_factory=list)
     gap_count: int = 0
 
-    def observe(self, sequence: int, receive_ns: int = 0) -> None:
+    def observe(self, sequence: int) -> None:
         """Account for one received sample."""
         self.received += 1
         if self.last is None:
@@ -91,7 +108,7 @@ class SequenceTracker:
         elif sequence < self.last:
             self.restarts += 1
         elif sequence > self.last + 1:
-            gap = SequenceGap(self.last, sequence, receive_ns)
+            gap = SequenceGap.between(self.last, sequence)
             self.missing += gap.missing
             self.gap_count += 1
             if len(self.gaps) < _MAX_LISTED_GAPS:
@@ -117,10 +134,10 @@ class LossReport:
             and self.undecodable_sensor_samples == 0
         )
 
-    def observe_sensor(self, data: bytes | memoryview, receive_ns: int) -> None:
+    def observe_sensor(self, data: bytes | memoryview) -> None:
         """Account for one raw sensor sample."""
         try:
-            self.sequence.observe(modal_sensor_sequence(data), receive_ns)
+            self.sequence.observe(modal_sensor_sequence(data))
         except InvalidBagError:
             self.undecodable_sensor_samples += 1
 

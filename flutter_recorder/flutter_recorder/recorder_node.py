@@ -310,7 +310,7 @@ class RecorderNode(Node):
                 loss.write_failed(topic)
                 self._log_error(f'message on {topic} not written: {err}')
             if is_sensor:
-                loss.observe_sensor(data, received)
+                loss.observe_sensor(data)
 
         return on_message
 

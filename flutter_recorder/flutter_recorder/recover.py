@@ -128,7 +128,7 @@ class _Rebuilder:
                 connection, record.log_time, record.data, publish_ns=record.publish_time
             )
             if record.channel_id == self.sensor_channel:
-                self.loss.observe_sensor(record.data, record.log_time)
+                self.loss.observe_sensor(record.data)
         elif isinstance(record, Metadata):
             if record.name == SESSION_RECORD:
                 self.session = dict(record.metadata)

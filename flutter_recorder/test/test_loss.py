@@ -8,7 +8,7 @@ from hypothesis import strategies as st
 from recorder_testutil import sensor_bytes
 
 from flutter_recorder.errors import InvalidBagError
-from flutter_recorder.loss import LossReport, SequenceTracker, modal_sensor_sequence
+from flutter_recorder.loss import LossReport, SequenceGap, SequenceTracker, modal_sensor_sequence
 
 
 @given(
@@ -40,6 +40,7 @@ def test_tracker_counts_gaps_duplicates_and_restarts() -> None:
     assert tracker.missing == 2 + 8  # 8, 9 and 12..19
     assert tracker.gap_count == 2
     assert [(g.after, g.before, g.missing) for g in tracker.gaps] == [(7, 10, 2), (11, 20, 8)]
+    assert tracker.gaps == [SequenceGap(8, 2), SequenceGap(12, 8)]  # first missing, count
     assert tracker.duplicates == 1
     assert tracker.restarts == 1
 
@@ -47,11 +48,11 @@ def test_tracker_counts_gaps_duplicates_and_restarts() -> None:
 def test_report_lossless_and_dict() -> None:
     report = LossReport(sensor_topic='/s')
     for seq in range(5):
-        report.observe_sensor(sensor_bytes(seq), seq)
+        report.observe_sensor(sensor_bytes(seq))
     assert report.lossless
-    report.observe_sensor(sensor_bytes(9), 9)
+    report.observe_sensor(sensor_bytes(9))
     report.write_failed('/s')
-    report.observe_sensor(b'\x00\x01', 10)
+    report.observe_sensor(b'\x00\x01')
     data = report.as_dict()
     assert not data['lossless']
     assert data['missing_samples'] == 4
@@ -59,3 +60,9 @@ def test_report_lossless_and_dict() -> None:
     assert data['write_failures'] == {'/s': 1}
     assert data['undecodable_sensor_samples'] == 1
     assert '4 missing in 1 gap(s)' in report.summary()
+
+
+def test_gap_between_two_present_indices() -> None:
+    gap = SequenceGap.between(39, 43)
+    assert (gap.first, gap.count) == (40, 3)
+    assert (gap.after, gap.before, gap.missing) == (39, 43, 3)
