@@ -9,6 +9,9 @@
 
   <exec_depend>flutter_core</exec_depend>
   <exec_depend>flutter_recorder</exec_depend>
+  <!-- synth.py: the plant's command latch and the supervisor's watch (both rclpy-free) -->
+  <exec_depend>flutter_plant_node</exec_depend>
+  <exec_depend>flutter_supervisor</exec_depend>
   <exec_depend>python3-rosbags</exec_depend>
   <exec_depend>python3-matplotlib</exec_depend>
   <exec_depend>python3-numpy</exec_depend>

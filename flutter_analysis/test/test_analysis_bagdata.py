@@ -125,11 +125,11 @@ def test_empty_bag(tmp_path: Path, store) -> None:
 
 
 def test_speed_ramp_is_forward_filled(tmp_path: Path, store) -> None:
-    """FlightCondition comes at 1 Hz and on every 0.01 change: the fill lags by < 0.01."""
+    """FlightCondition comes at 1 Hz and on every 0.001 change (the plant node's rule)."""
 
     sim = simulate(steps=800, speed_ratio=lambda t: ramp_speed_ratio(t, duration=4.0))
     data = load_run(write_run(tmp_path / 'ramp', sim, store=store))
-    assert np.max(np.abs(data.speed_ratio - sim.speed_ratio)) < 0.01
+    assert np.max(np.abs(data.speed_ratio - sim.speed_ratio)) < 1e-3
     assert data.speed_ratio[0] == pytest.approx(0.9) and data.speed_ratio[-1] == pytest.approx(1.3)
     assert np.all(np.diff(data.speed_ratio) >= 0)
 
