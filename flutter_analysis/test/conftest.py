@@ -1,6 +1,7 @@
 """Fixtures of the flutter_analysis tests: synthetic runs written as real run folders.
 
-Also makes ``flutter_analysis``, ``flutter_core`` and ``flutter_recorder`` importable when
+Also makes ``flutter_analysis``, ``flutter_core``, ``flutter_recorder`` and the rclpy-free
+modules of ``flutter_plant_node`` and ``flutter_supervisor`` (synth) importable when
 they are not installed (plain pytest runs from the repository root, where the ament package
 *directories* would otherwise resolve as empty namespace packages).
 """
@@ -25,7 +26,13 @@ def _importable(name: str) -> bool:
     return getattr(module, '__file__', None) is not None
 
 
-for _package in ('flutter_analysis', 'flutter_core', 'flutter_recorder'):
+for _package in (
+    'flutter_analysis',
+    'flutter_core',
+    'flutter_recorder',
+    'flutter_plant_node',
+    'flutter_supervisor',
+):
     if not _importable(_package):
         sys.modules.pop(_package, None)
         sys.path.insert(0, str(_REPO / _package))
