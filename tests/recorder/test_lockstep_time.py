@@ -88,9 +88,11 @@ def test_log_times_are_the_stamps_and_publish_times_the_wall_clock(lockstep: tup
     bag, _, wall_time = lockstep
     messages = _messages(bag)
     sensor = messages[SENSOR]
-    assert [log for log, _, _ in sensor] == [k * DT_NS for k in range(SAMPLES)]
+    counts = {topic: len(rows) for topic, rows in messages.items()}
+    assert [log for log, _, _ in sensor] == [k * DT_NS for k in range(SAMPLES)], counts
     for topic, rows in messages.items():
-        assert all(log == stamp for log, _, stamp in rows), topic
+        wrong = [(i, log, stamp) for i, (log, _, stamp) in enumerate(rows) if log != stamp]
+        assert not wrong, (topic, len(wrong), wrong[:5])
         logs = [log for log, _, _ in rows]
         assert logs == sorted(logs), topic
         assert logs[0] >= 0 and logs[-1] <= DURATION_S * 1e9, topic
