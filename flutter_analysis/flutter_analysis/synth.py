@@ -56,7 +56,14 @@ if TYPE_CHECKING:
     from numpy.typing import NDArray
     from rosbags.typesys.store import Typestore
 
-__all__ = ['SimulatedRun', 'SupervisorTrace', 'simulate', 'write_run']
+__all__ = [
+    'STR_STEP_FIELDS',
+    'SimulatedRun',
+    'SupervisorTrace',
+    'simulate',
+    'str_step_fields',
+    'write_run',
+]
 
 NS = '/flutter'
 
@@ -77,19 +84,41 @@ WATCH_RMS_Y_LIMIT = 0.5
 WATCH_SATURATION_LIMIT = 0.5
 WATCH_LOSS_AFTER = 10
 
-#: ``StrState`` fields that the STR fills from the core's step once the core has them (its
-#: plausibility gate, robust update and health monitor), with the value that means "not
-#: there": each is taken from the ``StrStep`` attribute of the same name when it exists.
+#: ``StrState`` fields of the STR's plausibility gate, robust update and health monitor, with
+#: the value that means "not there". Each is taken from the core's ``StrStep`` attribute of
+#: the same name once the core has it (:func:`str_step_fields`).
 STR_STEP_FIELDS: dict[str, Any] = {
     'gated_samples': 0,
     'sample_gated': False,
-    'update_weight': None,  # ordinary least squares: 1 when the update ran, else 0
+    'update_weight': 0.0,  # no update ran; an ordinary least-squares update weighs 1
     'error_scale': math.nan,
     'health': 0,  # StrState.HEALTH_OK
     'health_reason': 0,  # StrState.REASON_NONE
     'fallbacks': 0,
     'implied_pole_radius': math.nan,
 }
+
+
+def str_step_fields(step: object) -> dict[str, Any]:
+    """The :data:`STR_STEP_FIELDS` of one ``StrState``, from the core's step where it has them.
+
+    Parameters
+    ----------
+    step : StrStep
+        The core's step (any object; attributes it lacks take their neutral value).
+
+    Returns
+    -------
+    dict
+        Field name -> value, of the message field's Python type (an ``Enum`` gives its value).
+    """
+    values: dict[str, Any] = {}
+    for name, default in STR_STEP_FIELDS.items():
+        updated = name == 'update_weight' and getattr(step, 'adapting', False)
+        neutral = 1.0 if updated else default
+        value = getattr(step, name, neutral)
+        values[name] = type(neutral)(value.value if isinstance(value, Enum) else value)
+    return values
 
 
 class SupervisorTrace(NamedTuple):
@@ -828,11 +857,6 @@ class _Publisher:
             ),
         )
         adapting = bool(sim.adapting[k])
-        extra = {}
-        for name, default in STR_STEP_FIELDS.items():
-            neutral = (1.0 if adapting else 0.0) if name == 'update_weight' else default
-            value = getattr(step, name, neutral)
-            extra[name] = type(neutral)(value.value if isinstance(value, Enum) else value)
         self.write(
             f'{NS}/str_state',
             self.state(
@@ -848,6 +872,6 @@ class _Publisher:
                 mode=int(sim.mode[k]),
                 rejected_samples=int(sim.rejected[k]),
                 late_events=0,
-                **extra,
+                **str_step_fields(step),
             ),
         )
