@@ -2,10 +2,11 @@
 
 Messages are published as the recorded CDR bytes (rclpy's ``Publisher.publish`` accepts
 ``bytes`` and hands them to ``rcl_publish_serialized_message``), each topic with the QoS that
-was recorded as offered. Timing follows the recorded receive timestamps scaled by ``--rate``,
-or no timing at all with ``--fast``. With ``--fast`` the publishers use KEEP_ALL history,
-so a reliable writer waits for its readers' acknowledgements instead of overwriting samples a
-reader has not received (with the recorded KEEP_LAST depth a burst would drop silently).
+was recorded as offered. Timing follows the recorded log times (receive times, or flight time
+for a lockstep bag) scaled by ``--rate``, or no timing at all with ``--fast``. With ``--fast``
+the publishers use KEEP_ALL history, so a reliable writer waits for its readers'
+acknowledgements instead of overwriting samples a reader has not received (with a recorded
+KEEP_LAST depth a burst would drop silently).
 With ``--clock`` the player also publishes ``rosgraph_msgs/Clock`` on ``/clock`` carrying
 each message's bag timestamp (and does not replay a recorded ``/clock``), so nodes with
 ``use_sim_time`` follow the bag.
@@ -19,7 +20,6 @@ Usage::
 from __future__ import annotations
 
 import argparse
-import importlib
 import sys
 import time
 from dataclasses import dataclass, field
@@ -41,7 +41,8 @@ from rosgraph_msgs.msg import Clock
 from flutter_node_common.graph import CLOCK_TOPIC, qos_for
 
 from .bagfiles import locate
-from .errors import InvalidBagError, RecorderError, UnknownTopicError, UnknownTypeError
+from .errors import InvalidBagError, RecorderError, UnknownTopicError
+from .message_types import message_class
 from .qos import from_bag_qos
 
 if TYPE_CHECKING:
@@ -61,15 +62,6 @@ def playback_offset_s(stamp_ns: int, first_ns: int, rate: float | None) -> float
     if rate is None:
         return 0.0
     return max(0, stamp_ns - first_ns) / 1e9 / rate
-
-
-def _message_class(msgtype: str) -> type:
-    package, _, name = msgtype.split('/')
-    try:
-        return getattr(importlib.import_module(f'{package}.msg'), name)
-    except (ImportError, AttributeError) as err:
-        msg = f'message type {msgtype} is not importable (is its package built and sourced?)'
-        raise UnknownTypeError(msg) from err
 
 
 @dataclass
@@ -148,7 +140,7 @@ class BagPlayer(Node):
             if keep_all:
                 qos.history = HistoryPolicy.KEEP_ALL
             self._topic_pubs[connection.topic] = self.create_publisher(
-                _message_class(connection.msgtype), connection.topic, qos
+                message_class(connection.msgtype), connection.topic, qos
             )
         self._clock_pub = (
             self.create_publisher(Clock, CLOCK_TOPIC.name, qos_for(CLOCK_TOPIC)) if clock else None

@@ -6,13 +6,16 @@ The open chunk is flushed every ``flush_period`` seconds and whenever it exceeds
 ``chunk_size`` bytes, which bounds what a SIGKILL loses. On SIGINT or SIGTERM it writes what
 its readers still hold, then finishes the bag. The node publishes nothing.
 
+Each message is logged at its receive time on the system clock or, under ``use_sim_time``, at
+the simulated time (:mod:`flutter_recorder.logtime`); its MCAP publish time is the writer's
+send time on the system clock either way.
+
 Parameters:
     bag_path (string): output bag folder; must not exist. Default ``rosbag2_<UTC time>``.
     topics (string[]): graph topics to record, by graph name (``modal_sensor``) or resolved
         name (``/flutter/modal_sensor``); empty = every topic of the graph.
     chunk_size (int, bytes): close a chunk when it exceeds this size. Default 32 KiB.
     flush_period (double, s): close the open chunk at least this often. Default 1.0.
-    queue_depth (int): subscription history depth, at least the graph's. Default 1000.
     compression (string): chunk compression, ``none`` | ``zstd`` | ``lz4``. Default none.
     metadata (string[]): ``key=value`` pairs stored as bag custom data (``user.<key>``).
     scenario_file (string): scenario file whose text is stored in the bag. Default none.
@@ -23,11 +26,10 @@ Parameters:
 from __future__ import annotations
 
 import faulthandler
-import importlib
 import signal
 import sys
 import time
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import rclpy
 import yaml
@@ -37,14 +39,16 @@ from rclpy.exceptions import ParameterUninitializedException
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
-from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.qos import HistoryPolicy, QoSProfile
 from rclpy.signals import SignalHandlerOptions
 
-from flutter_node_common.graph import MODAL_SENSOR, TOPICS, TopicSpec, qos_for
+from flutter_node_common.graph import CLOCK_TOPIC, MODAL_SENSOR, TOPICS, TopicSpec, qos_for
 from flutter_node_common.runtime import StopRequest, tear_down
 
-from .errors import BagWriteError, RecorderError, UnknownTopicError, UnknownTypeError
+from .errors import BagWriteError, RecorderError, UnknownTopicError
+from .logtime import RECEIVE_TIME, SIM_TIME, SimTimeLog, starts_with_stamp
 from .loss import LossReport
+from .message_types import message_class
 from .qos import to_bag_qos
 from .session import LOSS_KEY, LOSS_RECORD, SESSION_RECORD, parse_key_values, session_data
 from .typestore import build_typestore, msg_schema
@@ -55,10 +59,9 @@ if TYPE_CHECKING:
 
     from .writer import Connection
 
-__all__ = ['RecorderNode', 'main', 'select_topics']
+__all__ = ['RecorderNode', 'main', 'select_topics', 'subscription_qos']
 
 _ERROR_LOG_PERIOD_S = 5.0
-DEFAULT_QUEUE_DEPTH = 1000
 DRAIN_QUIET_S = 0.3  # nothing new for this long at the end: the readers are empty
 DRAIN_MAX_S = 5.0
 _PARAMETERS = (
@@ -66,7 +69,6 @@ _PARAMETERS = (
     'topics',
     'chunk_size',
     'flush_period',
-    'queue_depth',
     'compression',
     'metadata',
     'scenario_file',
@@ -101,6 +103,34 @@ def select_topics(
         if match not in chosen:
             chosen.append(match)
     return chosen
+
+
+def subscription_qos(spec: TopicSpec) -> QoSProfile:
+    """Return the QoS the recorder subscribes to ``spec`` with.
+
+    The graph's reliability and durability, so that it matches every publisher and a
+    TRANSIENT_LOCAL topic hands it the current state when it joins late, with KEEP_ALL
+    history. History plays no part in matching. A reliable KEEP_ALL reader does not
+    acknowledge what it has not taken yet, so a writer keeps it and resends it instead of a
+    full reader queue dropping it: a backlog in the recorder slows the writers down and loses
+    nothing.
+
+    Parameters
+    ----------
+    spec : TopicSpec
+        A topic of the graph.
+
+    Returns
+    -------
+    QoSProfile
+        The subscription's profile.
+    """
+    qos = qos_for(spec)
+    return QoSProfile(
+        history=HistoryPolicy.KEEP_ALL,
+        reliability=qos.reliability,
+        durability=qos.durability,
+    )
 
 
 class RecorderNode(Node):
@@ -140,15 +170,6 @@ class RecorderNode(Node):
             ),
         )
         self.declare_parameter(
-            'queue_depth',
-            DEFAULT_QUEUE_DEPTH,
-            ParameterDescriptor(
-                description='subscription history depth (at least the graph QoS depth)',
-                integer_range=[IntegerRange(from_value=1, to_value=100_000, step=1)],
-                **read_only,
-            ),
-        )
-        self.declare_parameter(
             'compression',
             'none',
             ParameterDescriptor(description='none | zstd | lz4', **read_only),
@@ -182,17 +203,20 @@ class RecorderNode(Node):
             msg = f'compression must be none, zstd or lz4, not {compression_name!r}'
             raise RecorderError(msg) from None
         selection = select_topics(self._str_array('topics'), self.resolve_topic_name)
+        # Read once: the time base of a bag does not change while it is recorded.
+        sim_time = bool(self.get_parameter('use_sim_time').value)
         session = session_data(
             parameters=self._parameter_values(),
             user=parse_key_values(self._str_array('metadata')),
             scenario_file=self._str('scenario_file'),
             scenario_text=self._str('scenario_text'),
             software_version=self._str('software_version'),
+            timestamps=SIM_TIME if sim_time else RECEIVE_TIME,
         )
         # Everything that can fail on a bad type is resolved before the bag is created.
         typestore = build_typestore()
         plan = [
-            (spec, name, msg_schema(typestore, spec.msg_type), _message_class(spec.msg_type))
+            (spec, name, msg_schema(typestore, spec.msg_type), message_class(spec.msg_type))
             for spec, name in selection
         ]
 
@@ -200,6 +224,19 @@ class RecorderNode(Node):
         self._last_error_log = 0.0
         sensor_name = next((name for spec, name in selection if spec == MODAL_SENSOR), '')
         self._loss = LossReport(sensor_topic=sensor_name)
+        self._sim_log = (
+            SimTimeLog(
+                stamped_topics={
+                    name for spec, name in selection if starts_with_stamp(typestore, spec.msg_type)
+                },
+                clock_topics={
+                    name for spec, name in selection if spec in {MODAL_SENSOR, CLOCK_TOPIC}
+                },
+                ros_now_ns=lambda: self.get_clock().now().nanoseconds,
+            )
+            if sim_time
+            else None
+        )
         self._writer = BagWriter(
             bag_path,
             chunk_size=int(self.get_parameter('chunk_size').value),
@@ -209,14 +246,13 @@ class RecorderNode(Node):
         for key, value in session.items():
             self._writer.set_custom_data(key, value)
         self._writer.add_metadata(SESSION_RECORD, session)
-        depth = int(self.get_parameter('queue_depth').value)
         for spec, name, schema, msg_class in plan:
             connection = self._writer.add_connection(name, schema, [to_bag_qos(qos_for(spec))])
             self.create_subscription(
                 msg_class,
                 name,
                 self._make_callback(connection, is_sensor=spec == MODAL_SENSOR),
-                self._subscription_qos(spec, depth),
+                subscription_qos(spec),
                 raw=True,
             )
         self._writer.flush()
@@ -255,45 +291,26 @@ class RecorderNode(Node):
     def _parameter_names(self) -> list[str]:
         return [*_PARAMETERS, 'use_sim_time']
 
-    @staticmethod
-    def _subscription_qos(spec: TopicSpec, depth: int) -> QoSProfile:
-        """The graph's QoS, with a history that never drops what a reliable writer sends.
-
-        History does not affect matching. A reliable KEEP_ALL reader does not acknowledge
-        what it has no room for, so the writer (KEEP_ALL in the graph) resends it instead of
-        the reader dropping it; for best-effort topics a deep KEEP_LAST queue is the best
-        that can be done.
-        """
-        qos = qos_for(spec)
-        if qos.reliability is ReliabilityPolicy.RELIABLE:
-            return QoSProfile(
-                history=HistoryPolicy.KEEP_ALL,
-                reliability=qos.reliability,
-                durability=qos.durability,
-            )
-        return QoSProfile(
-            history=HistoryPolicy.KEEP_LAST,
-            depth=max(qos.depth, depth),
-            reliability=qos.reliability,
-            durability=qos.durability,
-        )
-
     # -- recording -----------------------------------------------------------------------
-    def _make_callback(self, connection: Connection, *, is_sensor: bool) -> Callable[[bytes], None]:
-        writer, loss = self._writer, self._loss
+    def _make_callback(
+        self, connection: Connection, *, is_sensor: bool
+    ) -> Callable[[bytes, dict[str, Any]], None]:
+        writer, loss, sim_log = self._writer, self._loss, self._sim_log
         topic = connection.topic
 
-        def on_message(data: bytes) -> None:
-            # Receive time on the system clock, also under use_sim_time (as `ros2 bag
-            # record` by default): header stamps carry the sim time.
-            stamp = time.time_ns()
+        def on_message(data: bytes, info: dict[str, Any]) -> None:
+            # DDS's reception and source timestamps (system clock); the callback's own time
+            # where the RMW gives none.
+            received = int(info.get('received_timestamp') or 0) or time.time_ns()
+            sent = int(info.get('source_timestamp') or 0) or received
+            log_time = received if sim_log is None else sim_log.log_time(topic, data)
             try:
-                writer.write(connection, stamp, data)
+                writer.write(connection, log_time, data, publish_ns=sent)
             except BagWriteError as err:
                 loss.write_failed(topic)
                 self._log_error(f'message on {topic} not written: {err}')
             if is_sensor:
-                loss.observe_sensor(data, stamp)
+                loss.observe_sensor(data)
 
         return on_message
 
@@ -351,21 +368,6 @@ class RecorderNode(Node):
             raise
         finally:
             super().destroy_node()
-
-
-def _message_class(msgtype: str) -> type:
-    """Import the Python class of ``pkg/msg/Name``.
-
-    Raises:
-        UnknownTypeError: The interface package is not built or not sourced.
-
-    """
-    package, _, name = msgtype.split('/')
-    try:
-        return getattr(importlib.import_module(f'{package}.msg'), name)
-    except (ImportError, AttributeError) as err:
-        msg = f'message type {msgtype} is not importable (is its package built and sourced?)'
-        raise UnknownTypeError(msg) from err
 
 
 def _drain(executor: SingleThreadedExecutor, node: RecorderNode) -> None:
