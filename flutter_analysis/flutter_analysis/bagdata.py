@@ -134,7 +134,11 @@ class RunData:
         Sensor samples missing from the bag (``flutter_recorder.loss.SequenceGap``, the class
         the recorder's loss report uses).
     deadline_misses, late_commands, rejected_samples : int
-        Plant-side deadline misses and late commands, STR-side dropped samples (final counts).
+        Plant-side deadline misses and late commands, STR-side dropped (duplicate or
+        out-of-order) samples (final counts).
+    gated_samples, str_fallbacks : int
+        Samples the STR's plausibility gate replaced by its prediction, and the health
+        monitor's fallbacks (final counts; 0 for bags from before these fields).
     str_parameters : dict
         STR node parameters (``params/str.yaml`` over the node defaults).
     str_parameters_file : Path or None
@@ -175,6 +179,8 @@ class RunData:
     str_parameters_file: Path | None
     paths: RunPaths
     structure: StructuralData | None = None
+    gated_samples: int = 0
+    str_fallbacks: int = 0
 
     @property
     def n(self) -> int:
@@ -443,6 +449,8 @@ def load_run(path: Path | str, *, store: Typestore | None = None) -> RunData:
         str_parameters_file=params_file,
         paths=paths,
         structure=_structure(n, first, columns.get(STRUCTURE, {})),
+        gated_samples=_final_count(state, 'gated_samples'),
+        str_fallbacks=_final_count(state, 'fallbacks'),
     )
 
 
@@ -466,3 +474,9 @@ def _sensor_dt(sensor: dict[str, NDArray[Any]], seq: NDArray[np.int64]) -> float
         return _DEFAULT_DT
     dt = float(np.median(np.diff(stamp)[ok] / dseq[ok]))
     return dt if dt > 0 else _DEFAULT_DT
+
+
+def _final_count(columns: dict[str, Any], name: str) -> int:
+    """The last value of a cumulative counter column (0 when absent: an older bag)."""
+    values = columns.get(name) if columns else None
+    return int(np.max(values)) if values is not None and len(values) else 0

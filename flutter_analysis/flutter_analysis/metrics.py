@@ -205,6 +205,8 @@ class Metrics:
     convergence: tuple[ConvergenceMetrics, ...] = ()
     events: tuple[dict[str, Any], ...] = field(default=())
     verdict: Verdict = Verdict(diverged=False)
+    gated_samples: int = 0
+    str_fallbacks: int = 0
 
     def to_dict(self) -> dict[str, Any]:
         """Plain dict; non-finite floats become ``None`` (JSON has no NaN/inf)."""
@@ -232,7 +234,9 @@ class Metrics:
             f'saturated {_f(self.saturated_percent, 2)} % (limit +/-{self.actuator_limit:g} rad)'
             + mark,
             f'- deadline misses {self.deadline_misses}, late commands {self.late_commands}, '
-            f'samples dropped by the STR {self.rejected_samples}, '
+            f'samples dropped by the STR (duplicates) {self.rejected_samples}, '
+            f'gated by its plausibility gate {self.gated_samples}, '
+            f'health-monitor fallbacks {self.str_fallbacks}, '
             f'sensor samples missing from the bag {self.missing_samples} '
             f'in {self.sequence_gaps} gap(s)',
         ]
@@ -565,6 +569,8 @@ def compute_metrics(
         deadline_misses=data.deadline_misses,
         late_commands=data.late_commands,
         rejected_samples=data.rejected_samples,
+        gated_samples=data.gated_samples,
+        str_fallbacks=data.str_fallbacks,
         missing_samples=sum(g.count for g in data.sequence_gaps),
         sequence_gaps=len(data.sequence_gaps),
         phases=tuple(phases),

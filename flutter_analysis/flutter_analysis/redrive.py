@@ -4,11 +4,13 @@ The regulator is built from the recorded STR parameters (``params/str.yaml`` ove
 defaults), optionally overridden (``--set lambda_prime=0.3``). The recorded mode of each
 answered sample is set before that sample (so mode switches happen where they did), the
 stores-release beta schedule starts before the sample where the recorded
-``StrState.samples_since_release`` restarts (``bagdata.release_restarts``), and samples the
-STR dropped (non-finite) are dropped the same way. The STR node starts the schedule before
-the step of that sample in both of its cases, and publishes there ``p = 0`` when the release
-was applied at its effective sample (``StoresReleaseEvent.sample_index``, the lockstep case)
-or ``p = 1`` when the event came late and was applied between two samples. Without
+``StrState.samples_since_release`` restarts (``bagdata.release_restarts``). Samples the STR
+did not answer (lost before it, or dropped as duplicates) are skipped; a non-finite or
+implausible sample it answered is fed as recorded, and the core gates it again. The STR node
+starts the schedule before the step of that sample in both of its cases, and publishes there
+``p = 0`` when the release was applied at its effective sample
+(``StoresReleaseEvent.sample_index``, the lockstep case) or ``p = 1`` when the event came late
+and was applied between two samples. Without
 overrides the commands and estimates must match the recording to ``tolerance`` (relative to
 ``max(1, |recorded|)``).
 """
@@ -27,7 +29,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 import yaml
 
-from flutter_core.errors import FlutterCoreError, NonFiniteInputError
+from flutter_core.errors import FlutterCoreError
 from flutter_core.selftuner import ControllerMode, SelfTuningRegulator
 
 from .bagdata import load_run
@@ -109,7 +111,7 @@ class RedriveResult:
         over = ', '.join(f'{k}={v}' for k, v in self.overrides.items()) or 'none'
         lines = [
             f'Re-drive of `{self.run}`: {self.samples_fed} samples fed, '
-            f'{self.samples_dropped} dropped (non-finite); overrides: {over}; '
+            f'{self.samples_dropped} skipped (not answered by the STR); overrides: {over}; '
             f'{self.throughput:.0f} samples/s',
             '',
             '| signal | compared | max abs diff | rms diff | first differing sample |',
@@ -220,6 +222,7 @@ def redrive(
     releases = {data.row(e.sample) for e in data.events if e.kind == 'stores_release'}
     fed = dropped = 0
     y_all, recorded = data.y.tolist(), data.recorded.tolist()
+    answered_list = answered.tolist()
     t0 = time.perf_counter()
     for r in range(n):
         if not recorded[r]:
@@ -229,12 +232,11 @@ def redrive(
         mode = rec_modes[r]
         if not forced and mode is not None and mode is not ctrl.mode:
             ctrl.set_mode(mode)
-        fed += 1
-        try:
-            s = ctrl.step(y_all[r])
-        except NonFiniteInputError:
+        if not answered_list[r]:  # the STR never stepped on it (lost on the way, or a replay)
             dropped += 1
             continue
+        fed += 1
+        s = ctrl.step(y_all[r])  # a non-finite y is gated again, as the node's core did
         u_c[r], u_a[r], theta[r] = s.u_commanded, s.u_applied, s.theta
         beta[r], err[r], ptr[r] = s.beta, s.prediction_error, s.p_trace
         done[r] = True

@@ -6,9 +6,11 @@
 :class:`~flutter_core.selftuner.SelfTuningRegulator`, and adds what the nodes add around
 them in a lockstep run:
 
-* the STR node: a sample whose ``y`` is not finite is dropped (no command, no state, counted
-  in ``rejected_samples``); a mode switch or stores release applies before its sample;
-  ``samples_since_release`` counts the STR's steps from the release;
+* the STR node: it answers every sample it receives, a non-finite ``y`` too (the core gates it
+  and answers from its prediction: ``StrState.gated_samples``); a sample that never reaches it
+  (``unanswered_samples``: lost on the way) gets no command and no state; a mode switch or
+  stores release applies before its sample; ``samples_since_release`` counts the STR's steps
+  from the release;
 * the plant node: the command answering ``y_t`` acts on ``y_{t+1}``; a missing one is held
   (:class:`flutter_plant_node.loop_timing.CommandLatch`, the plant node's own book-keeping),
   a deadline miss; the released plant produces the sample the release event names, and the
@@ -27,7 +29,6 @@ from __future__ import annotations
 import math
 from collections.abc import Callable
 from dataclasses import dataclass, field
-from enum import Enum
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, NamedTuple, cast
 
@@ -35,7 +36,6 @@ import numpy as np
 import yaml
 from rosbags.rosbag2 import StoragePlugin, Writer
 
-from flutter_core.errors import NonFiniteInputError
 from flutter_core.flight import FlightCondition, StoresConfiguration, reduced_model_at
 from flutter_core.models import DEFAULT_NOISE, NoiseIntensities
 from flutter_core.plant import ReducedOrderPlant
@@ -44,6 +44,7 @@ from flutter_core.selftuner import (
     SelfTuningRegulator,
     StrConfig,
     StrStep,
+    str_state_fields,
 )
 from flutter_core.simulation import ScheduledEvent, simulate_closed_loop
 from flutter_plant_node.loop_timing import CommandLatch, LossAction
@@ -57,11 +58,9 @@ if TYPE_CHECKING:
     from rosbags.typesys.store import Typestore
 
 __all__ = [
-    'STR_STEP_FIELDS',
     'SimulatedRun',
     'SupervisorTrace',
     'simulate',
-    'str_step_fields',
     'write_run',
 ]
 
@@ -83,42 +82,6 @@ WATCH_WINDOW = 100
 WATCH_RMS_Y_LIMIT = 0.5
 WATCH_SATURATION_LIMIT = 0.5
 WATCH_LOSS_AFTER = 10
-
-#: ``StrState`` fields of the STR's plausibility gate, robust update and health monitor, with
-#: the value that means "not there". Each is taken from the core's ``StrStep`` attribute of
-#: the same name once the core has it (:func:`str_step_fields`).
-STR_STEP_FIELDS: dict[str, Any] = {
-    'gated_samples': 0,
-    'sample_gated': False,
-    'update_weight': 0.0,  # no update ran; an ordinary least-squares update weighs 1
-    'error_scale': math.nan,
-    'health': 0,  # StrState.HEALTH_OK
-    'health_reason': 0,  # StrState.REASON_NONE
-    'fallbacks': 0,
-    'implied_pole_radius': math.nan,
-}
-
-
-def str_step_fields(step: object) -> dict[str, Any]:
-    """The :data:`STR_STEP_FIELDS` of one ``StrState``, from the core's step where it has them.
-
-    Parameters
-    ----------
-    step : StrStep
-        The core's step (any object; attributes it lacks take their neutral value).
-
-    Returns
-    -------
-    dict
-        Field name -> value, of the message field's Python type (an ``Enum`` gives its value).
-    """
-    values: dict[str, Any] = {}
-    for name, default in STR_STEP_FIELDS.items():
-        updated = name == 'update_weight' and getattr(step, 'adapting', False)
-        neutral = 1.0 if updated else default
-        value = getattr(step, name, neutral)
-        values[name] = type(neutral)(value.value if isinstance(value, Enum) else value)
-    return values
 
 
 class SupervisorTrace(NamedTuple):
@@ -189,7 +152,7 @@ class SimulatedRun:
 
 
 class _Held(NamedTuple):
-    """What :func:`simulate_closed_loop` reads of a step, for a sample the STR dropped."""
+    """What :func:`simulate_closed_loop` reads of a step, for a sample the STR never got."""
 
     u_commanded: float
     u_applied: float
@@ -212,8 +175,8 @@ class _GraphRegulator(SelfTuningRegulator):
     """The regulator as the core loop sees it through the graph: STR node and plant latch.
 
     :func:`simulate_closed_loop` hands it the plant's ``y_t``; it answers with what the
-    plant then applies: the STR's command, or, for a sample the STR dropped, the command the
-    plant's :class:`CommandLatch` holds. It keeps what the STR node publishes.
+    plant then applies: the STR's command, or, for a sample that never reached the STR, the
+    command the plant's :class:`CommandLatch` holds. It keeps what the STR node publishes.
     """
 
     def __init__(
@@ -223,10 +186,12 @@ class _GraphRegulator(SelfTuningRegulator):
         mode: ControllerMode,
         plant: ReducedOrderPlant,
         dropped: frozenset[int],
+        nan: frozenset[int],
     ) -> None:
         super().__init__(config, mode=mode)
         self._plant = plant
         self._dropped = dropped
+        self._nan = nan
         self.latch = CommandLatch(loss_action=LOSS_ACTION, loss_after=LOSS_AFTER)
         self.published: list[float] = []
         self.answers: list[StrStep | None] = []
@@ -235,7 +200,6 @@ class _GraphRegulator(SelfTuningRegulator):
         self.latch_states: list[_LatchState] = []
         self._since_release = -1
         self._release_pending = False
-        self._rejected = 0
 
     def latch_state(self) -> _LatchState:
         """The plant's status fields now."""
@@ -248,18 +212,16 @@ class _GraphRegulator(SelfTuningRegulator):
         self._release_pending = True
 
     def step(self, y: float) -> StrStep:
-        """Publish ``y_t`` (NaN if dropped), let the STR answer, return what the plant applies."""
+        """Publish ``y_t`` (NaN if asked), let the STR answer, return what the plant applies."""
         index = self._plant.index
         self.latch_states.append(self.latch_state())
-        published = math.nan if index in self._dropped else float(y)
+        published = math.nan if index in self._nan else float(y)
         self.published.append(published)
         answer: StrStep | None
-        try:
-            answer = super().step(published)
-        except NonFiniteInputError:  # the STR node drops it: no command, no state
+        if index in self._dropped:  # never reached the STR: no command, no state
             answer = None
-            self._rejected += 1
         else:
+            answer = super().step(published)  # a NaN is gated and answered
             # The STR node counts its own steps from the release (_apply_due_events).
             if self._since_release >= 0:
                 self._since_release += 1
@@ -268,7 +230,7 @@ class _GraphRegulator(SelfTuningRegulator):
             self.latch.offer(index, answer.u_applied, newest_published=index)
         self.answers.append(answer)
         self.since_release.append(self._since_release)
-        self.rejected.append(self._rejected)
+        self.rejected.append(0)  # no duplicates or replays in a synthetic run
         applied = self.latch.take(index)
         if answer is not None:
             return answer
@@ -303,6 +265,7 @@ def simulate(
     release_at: int | None = None,
     noise: NoiseIntensities = DEFAULT_NOISE,
     nan_samples: frozenset[int] = frozenset(),
+    unanswered_samples: frozenset[int] = frozenset(),
     dt: float = 0.01,
 ) -> SimulatedRun:
     """Run the closed loop for ``steps`` samples, as the graph runs it in lockstep.
@@ -330,8 +293,10 @@ def simulate(
     noise : NoiseIntensities
         Gust and sensor-noise intensities.
     nan_samples : set of int
-        Samples published as NaN: the STR drops them (no command, no state), the plant counts
-        a deadline miss and holds the last command.
+        Samples published as NaN: the STR gates them and answers from its prediction.
+    unanswered_samples : set of int
+        Samples that never reach the STR (no command, no state): the plant counts a deadline
+        miss and holds the last command.
     dt : float
         Sample time [s].
 
@@ -352,7 +317,13 @@ def simulate(
         return FlightCondition(speed(k * dt), _stores(k + 1, release_at))
 
     plant = ReducedOrderPlant(condition=schedule(0.0), noise=noise, seed=seed, dt=dt)
-    regulator = _GraphRegulator(cfg, mode=initial_mode, plant=plant, dropped=frozenset(nan_samples))
+    regulator = _GraphRegulator(
+        cfg,
+        mode=initial_mode,
+        plant=plant,
+        dropped=frozenset(unanswered_samples),
+        nan=frozenset(nan_samples),
+    )
     events: list[ScheduledEvent] = []
     if switch_at is not None:
         events.append(ScheduledEvent(switch_at, lambda c, _p: c.set_mode(switch_mode)))
@@ -376,7 +347,7 @@ def simulate(
         switch_at=switch_at,
         switch_mode=switch_mode,
         release_at=release_at,
-        dropped=frozenset(nan_samples),
+        dropped=frozenset(unanswered_samples),
         diverged=result.diverged,
     )
 
@@ -853,25 +824,20 @@ class _Publisher:
                 applied=float(sim.u_applied[k]),
                 saturated=bool(sim.saturated[k]),
                 mode=int(sim.mode[k]),
-                fallback=bool(getattr(step, 'fallback', False)),
+                fallback=bool(step.fallback),
             ),
         )
-        adapting = bool(sim.adapting[k])
+        fields = str_state_fields(step)  # the STR node's own mapping
+        fields['theta'] = np.array(fields['theta'])
+        fields['p_diagonal'] = np.array(fields['p_diagonal'])
         self.write(
             f'{NS}/str_state',
             self.state(
                 header=header,
                 sample_index=k,
-                theta=np.array(sim.theta[k]),
-                beta=float(sim.beta[k]),
                 samples_since_release=int(sim.samples_since_release[k]),
-                p_trace=float(sim.p_trace[k]),
-                p_diagonal=np.array(sim.p_diagonal[k]),
-                prediction_error=float(sim.prediction_error[k]),
-                adaptation_enabled=adapting,
-                mode=int(sim.mode[k]),
                 rejected_samples=int(sim.rejected[k]),
                 late_events=0,
-                **str_step_fields(step),
+                **fields,
             ),
         )

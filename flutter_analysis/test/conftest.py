@@ -113,6 +113,7 @@ def faulty_run(tmp_path_factory: pytest.TempPathFactory, store: Typestore) -> Ru
         steps=1200,
         seed=SEED,
         initial_mode=ControllerMode.ADAPTIVE,
-        nan_samples=frozenset({300, 301, 800}),
+        nan_samples=frozenset({300, 301}),  # gated by the STR and answered
+        unanswered_samples=frozenset({800}),  # never reaches the STR: a deadline miss
     )
     return _write(tmp_path_factory, 'faulty', sim, store)

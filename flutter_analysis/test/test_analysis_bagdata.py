@@ -57,9 +57,11 @@ def test_bag_folder_is_accepted(adaptive_run) -> None:
 
 def test_dropped_and_lost_samples(faulty_run, adaptive_run, tmp_path: Path, store) -> None:
     data = load_run(faulty_run.folder)
-    assert data.rejected_samples == 3
-    assert data.deadline_misses == 3
-    assert not data.answered[[300, 301, 800]].any()
+    # NaN samples are gated and answered; a sample that never reached the STR is not.
+    assert data.gated_samples == 2 and data.rejected_samples == 0
+    assert data.answered[[300, 301]].all() and np.isnan(data.y[[300, 301]]).all()
+    assert data.deadline_misses == 1
+    assert not data.answered[800]
     assert data.recorded[[300, 301, 800]].all()
     lossy = write_run(
         tmp_path / 'lossy',

@@ -144,5 +144,6 @@ def test_to_dict_is_json_and_markdown_has_tables(adaptive_run, faulty_run) -> No
     md = m.to_markdown()
     assert '| phase | samples |' in md and 'Settling' in md and 'convergence' in md
     f = compute_metrics(load_run(faulty_run.folder))
-    assert f.rejected_samples == 3 and f.deadline_misses == 3
+    assert (f.rejected_samples, f.gated_samples, f.deadline_misses) == (0, 2, 1)
+    assert 'gated by its plausibility gate 2' in f.to_markdown()
     json.dumps(f.to_dict(), allow_nan=False)

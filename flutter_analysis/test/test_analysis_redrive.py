@@ -24,9 +24,10 @@ def test_reproduces_exactly(adaptive_run) -> None:
         assert d.compared == adaptive_run.sim.n
 
 
-def test_dropped_samples_are_skipped_the_same_way(faulty_run) -> None:
+def test_gated_and_unanswered_samples_are_redriven_the_same_way(faulty_run) -> None:
+    """The NaN samples are gated again by the core (and reproduce); the unanswered is skipped."""
     result = check_reproduces(load_run(faulty_run.folder))
-    assert result.samples_dropped == 3
+    assert result.samples_dropped == 1
 
 
 def test_override_differs(adaptive_run) -> None:

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import math
 from collections import defaultdict
-from typing import TYPE_CHECKING, Any, NamedTuple
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import pytest
@@ -18,7 +18,7 @@ from flutter_core.flight import (
     reduced_model_at,
 )
 from flutter_core.plant import ReducedOrderPlant
-from flutter_core.selftuner import ControllerMode, StrStep
+from flutter_core.selftuner import ControllerMode, str_state_fields
 
 if TYPE_CHECKING:
     from collections.abc import Callable
@@ -88,12 +88,15 @@ def test_a_speed_ramp_changes_the_coefficients_as_the_plant_node_does() -> None:
     np.testing.assert_array_equal(sim.y, _plant_node_outputs(sim, speed, None))
 
 
-def test_the_str_node_drops_and_counts_and_the_plant_holds(tmp_path: Path, store) -> None:
+def test_an_unanswered_sample_is_a_miss_and_the_plant_holds(tmp_path: Path, store) -> None:
     sim = simulate(
-        steps=700, seed=SEED, initial_mode=ControllerMode.ADAPTIVE, nan_samples=frozenset({300})
+        steps=700,
+        seed=SEED,
+        initial_mode=ControllerMode.ADAPTIVE,
+        unanswered_samples=frozenset({300}),
     )
     assert not sim.answered[300] and sim.answered[299] and sim.answered[301]
-    assert sim.rejected[299] == 0 and sim.rejected[300] == 1 == sim.rejected[-1]
+    assert sim.rejected[-1] == 0  # never received: not a duplicate the STR dropped
     # The plant's status when it publishes y_301: the command for 300 was missed, y_300's
     # predecessor's command is held.
     assert sim.deadline_misses[300] == 0 and sim.deadline_misses[301] == 1
@@ -187,38 +190,27 @@ def test_every_message_is_logged_at_its_samples_stamp(adaptive_run) -> None:
     assert [stamp for stamp, _ in sensor] == [k * 10_000_000 for k in range(adaptive_run.sim.n)]
 
 
-class _GatedStep(NamedTuple):
-    """A StrStep from a core that has grown the gate, robust update and health monitor."""
-
-    step: StrStep
-    gated_samples: int
-    sample_gated: bool
-    update_weight: float
-    health: int
-    fallbacks: int
-    fallback: bool
-
-    def __getattr__(self, name: str) -> Any:
-        return getattr(self.step, name)
-
-
-def test_new_str_fields_come_from_the_core_step(adaptive_run, tmp_path: Path, store) -> None:
+def test_str_state_is_the_core_steps_fields(adaptive_run) -> None:
+    """Every StrState field a step determines is written as the node writes it."""
     sim = adaptive_run.sim
     plain = _messages(adaptive_run.folder)
     state = {m.sample_index: m for _, m in plain[f'{NS}/str_state']}
-    assert state[50].update_weight == 0.0 and state[500].update_weight == 1.0  # fixed, adaptive
-    assert state[500].health == 0 and math.isnan(state[500].implied_pole_radius)
-    grown = [
-        _GatedStep(s, k, k % 2 == 1, 0.5, 1, 3, True) if s is not None else None
-        for k, s in enumerate(sim.steps)
-    ]
-    sim.steps = tuple(grown)  # type: ignore[assignment]
-    try:
-        messages = _messages(write_run(tmp_path / 'grown', sim, store=store))
-    finally:
-        sim.steps = tuple(g.step if g is not None else None for g in grown)
-    state = {m.sample_index: m for _, m in messages[f'{NS}/str_state']}
-    command = {m.sample_sequence: m for _, m in messages[f'{NS}/aileron_command']}
-    assert (state[501].gated_samples, state[501].sample_gated) == (501, True)
-    assert (state[501].update_weight, state[501].health, state[501].fallbacks) == (0.5, 1, 3)
-    assert command[501].fallback is True
+    for k in (50, 500, 1000):
+        expected = str_state_fields(sim.steps[k])
+        got = state[k]
+        for name, value in expected.items():
+            np.testing.assert_array_equal(getattr(got, name), value, err_msg=name)
+    assert state[500].update_weight > 0.0 and math.isfinite(state[500].implied_pole_radius)
+
+
+def test_a_nan_sample_is_gated_and_answered_as_the_str_node_does(tmp_path: Path, store) -> None:
+    """The STR node answers a NaN from its prediction: a command, no miss, gated_samples 1."""
+    sim = simulate(
+        steps=400, seed=SEED, initial_mode=ControllerMode.ADAPTIVE, nan_samples=frozenset({300})
+    )
+    assert sim.answered[300] and np.isfinite(sim.u_applied[300])
+    assert sim.deadline_misses[-1] == 0
+    messages = _messages(write_run(tmp_path / 'run', sim, store=store))
+    states = {m.sample_index: m for _, m in messages[f'{NS}/str_state']}
+    assert states[300].sample_gated and states[300].gated_samples == 1
+    assert not states[299].sample_gated and states[399].gated_samples == 1

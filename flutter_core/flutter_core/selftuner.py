@@ -58,6 +58,7 @@ __all__ = [
     "StrStep",
     "initial_covariance",
     "self_tuned_theta",
+    "str_state_fields",
 ]
 
 #: ``lambda' = |b0|`` of the design model, i.e. the paper's ``lambda = 1`` (2.13), (2.20).
@@ -647,3 +648,31 @@ class SelfTuningRegulator:
         )
         if monitor.observe(theta, reason):
             self._rls.reset(theta=monitor.fallback_theta, p=self._p0)
+
+
+def str_state_fields(step: StrStep) -> dict[str, object]:
+    """The ``flutter_msgs/StrState`` fields one step determines, by field name (no ROS).
+
+    One mapping for the STR node and for the synthetic recordings of the analysis. Mode,
+    health and reason values are the message's constants (``ControllerMode`` values equal
+    ``AileronCommand.MODE_*``; ``HealthReason`` values ``StrState.REASON_*``; health 1 is
+    ``HEALTH_FALLBACK``). The node adds what only it knows: the sample index,
+    ``samples_since_release``, ``rejected_samples`` and ``late_events``.
+    """
+    return {
+        "theta": [float(v) for v in step.theta],
+        "beta": float(step.beta),
+        "p_trace": float(step.p_trace),
+        "p_diagonal": [float(v) for v in step.p_diagonal],
+        "prediction_error": float(step.prediction_error),
+        "adaptation_enabled": bool(step.adapting),
+        "mode": step.mode.value,
+        "gated_samples": int(step.gated_samples),
+        "sample_gated": bool(step.gated),
+        "update_weight": float(step.update_weight),
+        "error_scale": float(step.error_scale),
+        "health": 1 if step.fallback else 0,
+        "health_reason": step.health_reason.value,
+        "fallbacks": int(step.fallbacks),
+        "implied_pole_radius": float(step.pole_radius),
+    }

@@ -21,6 +21,7 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 
 from flutter_core import ConfigurationError, ControllerMode, SelfTuningRegulator
+from flutter_core.selftuner import str_state_fields
 from flutter_core.str_parameters import (
     CONFIG_PARAMETERS,
     P0_NAMES,
@@ -268,24 +269,10 @@ class StrNode(LoggedParameterChanges, Node):
         self._command_pub.publish(command)
         state = StrState(
             sample_index=msg.sequence,
-            theta=[float(v) for v in step.theta],
-            beta=float(step.beta),
             samples_since_release=self._samples_since_release,
-            p_trace=float(step.p_trace),
-            p_diagonal=[float(v) for v in step.p_diagonal],
-            prediction_error=float(step.prediction_error),
-            adaptation_enabled=bool(step.adapting),
-            mode=_MODE_TO_MSG[step.mode],
             rejected_samples=self._rejected,
             late_events=self._late_events,
-            gated_samples=step.gated_samples,
-            sample_gated=step.gated,
-            update_weight=float(step.update_weight),
-            error_scale=float(step.error_scale),
-            health=StrState.HEALTH_FALLBACK if step.fallback else StrState.HEALTH_OK,
-            health_reason=step.health_reason.value,
-            fallbacks=step.fallbacks,
-            implied_pole_radius=float(step.pole_radius),
+            **str_state_fields(step),
         )
         state.header = command.header
         self._state_pub.publish(state)
