@@ -8,7 +8,7 @@ here, not in flutter_core's tests, because the ROS-free core must not import flu
 
 from __future__ import annotations
 
-from flutter_analysis.bagdata import MODE_NAMES
+from flutter_analysis.bagdata import MODE_LABELS
 from flutter_core.selftuner import ControllerMode
 from flutter_msgs.msg import AileronCommand
 
@@ -27,7 +27,7 @@ def test_mode_values_map_to_message_constants() -> None:
 
 
 def test_analysis_mode_names_follow_the_message_constants() -> None:
-    assert MODE_NAMES == {
+    assert dict(MODE_LABELS) == {
         AileronCommand.MODE_OPEN_LOOP: 'open loop',
         AileronCommand.MODE_FIXED_GAIN: 'fixed gain',
         AileronCommand.MODE_ADAPTIVE: 'adaptive',

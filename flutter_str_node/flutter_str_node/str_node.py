@@ -264,7 +264,12 @@ class StrNode(LoggedParameterChanges, Node):
             mode=_MODE_TO_MSG[step.mode],
             fallback=bool(step.fallback),
         )
-        command.header.stamp = self.get_clock().now().to_msg()
+        # Never stamped before the sample it answers: under sim time the node's clock can still
+        # read the previous sample (the plant publishes /clock just after the sample).
+        now = self.get_clock().now().to_msg()
+        sample = msg.header.stamp
+        later = (now.sec, now.nanosec) >= (sample.sec, sample.nanosec)
+        command.header.stamp = now if later else sample
         command.header.frame_id = 'aileron'
         self._command_pub.publish(command)
         state = StrState(

@@ -90,6 +90,10 @@ def test_log_times_are_the_stamps_and_publish_times_the_wall_clock(lockstep: tup
     sensor = messages[SENSOR]
     counts = {topic: len(rows) for topic, rows in messages.items()}
     assert [log for log, _, _ in sensor] == [k * DT_NS for k in range(SAMPLES)], counts
+    # A command is stamped (and logged) at the sample it answers, never a sample early.
+    commands = [log for log, _, _ in messages['/flutter/aileron_command']]
+    assert len(commands) >= SAMPLES - 1, counts
+    assert commands == [k * DT_NS for k in range(len(commands))]
     for topic, rows in messages.items():
         wrong = [(i, log, stamp) for i, (log, _, stamp) in enumerate(rows) if log != stamp]
         assert not wrong, (topic, len(wrong), wrong[:5])
