@@ -1,0 +1,169 @@
+"""Lane arrays of the controllers, initialised from the scalar classes' own start values.
+
+* :func:`str_lanes` -- :class:`~flutter_core.selftuner.SelfTuningRegulator` in any mode:
+  ``theta~_0``, ``P~_0`` (:func:`~flutter_core.selftuner.initial_covariance`: steady-state,
+  appendix or diagonal), ``b0_bar``, ``g0_bar``, the trace bound, the actuator limit, the
+  release schedule's floor, the mode-switch and release-signal samples.
+* :func:`indirect_lanes` -- :class:`~flutter_core.indirect.IndirectAdaptiveGmv`: its initial
+  estimate, covariance and trace bound are read from a scalar instance.
+
+The per-step work is in :mod:`~flutter_core.batch_kernels`.
+"""
+
+from __future__ import annotations
+
+import functools
+import math
+from collections.abc import Sequence
+
+import numpy as np
+from numpy.typing import NDArray
+
+from .batch_kernels import MODE_FIXED_GAIN, MODE_OPEN_LOOP
+from .batch_spec import ControllerKind, LaneSpec
+from .indirect import IndirectAdaptiveGmv
+from .models import innovation_model
+from .selftuner import ControllerMode, StrConfig, initial_covariance
+
+__all__ = [
+    "INDIRECT_B0_MIN_FRACTION",
+    "INDIRECT_C_RADIUS_MAX",
+    "indirect_lanes",
+    "initial_mode",
+    "str_lanes",
+]
+
+#: ``IndirectAdaptiveGmv`` defaults used by every indirect lane (and its scalar reference).
+INDIRECT_B0_MIN_FRACTION = 0.2
+INDIRECT_C_RADIUS_MAX = 0.98
+
+
+def initial_mode(spec: LaneSpec) -> ControllerMode:
+    """Mode a lane's controller starts in (adaptive lanes switch by event, even at 0)."""
+    if spec.controller is ControllerKind.OPEN_LOOP:
+        return ControllerMode.OPEN_LOOP
+    return ControllerMode.FIXED_GAIN
+
+
+@functools.cache
+def _p0(config: StrConfig) -> NDArray[np.float64]:
+    return initial_covariance(config)
+
+
+def _index(value: int | None) -> int:
+    return -1 if value is None else int(value)
+
+
+def str_lanes(specs: Sequence[LaneSpec]) -> tuple[np.ndarray, ...]:
+    """STR lane arrays in the order of the kernels' ``ctrl`` tuple.
+
+    ``(mode, index, hist, release_step, par, theta, p, theta0, switch_index,
+    release_signal, trace_limit)`` with ``hist[k] = (y1, y2, u1, u2, u3)`` and
+    ``par[k] = (g0_bar, b0_bar, actuator_limit, beta, release_beta_min)``.
+    """
+    n = len(specs)
+    cfgs = [s.str_config() for s in specs]
+    mode = np.array([initial_mode(s).value for s in specs], dtype=np.int64)
+    par = np.array(
+        [(c.g0_bar, c.b0_value, c.actuator_limit, c.beta, c.release_beta_min) for c in cfgs],
+        dtype=float,
+    ).reshape(n, 5)
+    theta0 = np.array([c.initial_theta for c in cfgs], dtype=float).reshape(n, 4)
+    p = np.array([_p0(c) for c in cfgs], dtype=float).reshape(n, 4, 4)
+    switch = np.array([_index(s.switch_index) for s in specs], dtype=np.int64)
+    signal = np.array(
+        [_index(s.release_index) if s.signal_release else -1 for s in specs], dtype=np.int64
+    )
+    limit = np.array(
+        [math.inf if c.trace_limit is None else c.trace_limit for c in cfgs], dtype=float
+    )
+    return (
+        mode,
+        np.zeros(n, dtype=np.int64),
+        np.zeros((n, 5)),
+        np.full(n, -1, dtype=np.int64),
+        par,
+        theta0.copy(),
+        p,
+        theta0,
+        switch,
+        signal,
+        limit,
+    )
+
+
+@functools.cache
+def _indirect_start(
+    config: StrConfig,
+) -> tuple[tuple[float, ...], NDArray[np.float64], float, tuple[float, float], tuple[float, ...]]:
+    ctrl = IndirectAdaptiveGmv(
+        config,
+        mode=ControllerMode.FIXED_GAIN,
+        b0_min_fraction=INDIRECT_B0_MIN_FRACTION,
+        c_radius_max=INDIRECT_C_RADIUS_MAX,
+    )
+    est = ctrl.estimate
+    theta = (est.a1, est.a2, est.b0, est.b1, est.c1, est.c2)
+    p0 = ctrl.covariance
+    # IndirectAdaptiveGmv._trace_limit: the STR's bound as the same multiple of trace(P0).
+    if config.trace_limit is None:
+        limit = math.inf
+    else:
+        limit = (
+            config.trace_limit * float(np.trace(p0)) / float(np.trace(initial_covariance(config)))
+        )
+    inno = innovation_model(config.design_model, config.noise)
+    fixed = config.design
+    f0, f1 = fixed.f
+    g0, g1, g2 = fixed.g
+    return theta, p0, limit, (inno.model.c1, inno.model.c2), (f0, f1, g0, g1, g2)
+
+
+def indirect_lanes(specs: Sequence[LaneSpec]) -> tuple[np.ndarray, ...]:
+    """Indirect-controller lane arrays in the order of the kernels' ``ctrl`` tuple.
+
+    ``(mode, index, hist, psi_hist, c_filter, theta, p, par, fixed_law, design_law, kept,
+    switch_index, beta, trace_limit)`` with ``hist[k] = (y1, y2, u1, u2, eps1, eps2)``,
+    ``par[k] = (lambda', b0_min, b0_sign, c_radius_max, actuator_limit)`` and laws
+    ``(f0, f1, g0, g1, g2)``.
+    """
+    n = len(specs)
+    starts = [_indirect_start(s.str_config()) for s in specs]
+    cfgs = [s.str_config() for s in specs]
+    mode = np.array(
+        [
+            MODE_OPEN_LOOP if s.controller is ControllerKind.OPEN_LOOP else MODE_FIXED_GAIN
+            for s in specs
+        ],
+        dtype=np.int64,
+    )
+    par = np.array(
+        [
+            (
+                c.lambda_prime,
+                INDIRECT_B0_MIN_FRACTION * abs(c.design_model.b0),
+                math.copysign(1.0, c.design_model.b0),
+                INDIRECT_C_RADIUS_MAX,
+                c.actuator_limit,
+            )
+            for c in cfgs
+        ],
+        dtype=float,
+    ).reshape(n, 5)
+    fixed = np.array([st[4] for st in starts], dtype=float).reshape(n, 5)
+    return (
+        mode,
+        np.zeros(n, dtype=np.int64),
+        np.zeros((n, 6)),
+        np.zeros((n, 2, 6)),
+        np.array([st[3] for st in starts], dtype=float).reshape(n, 2),
+        np.array([st[0] for st in starts], dtype=float).reshape(n, 6),
+        np.array([st[1] for st in starts], dtype=float).reshape(n, 6, 6),
+        par,
+        fixed,
+        fixed.copy(),
+        np.zeros(n, dtype=np.int64),
+        np.array([_index(s.switch_index) for s in specs], dtype=np.int64),
+        np.array([c.beta for c in cfgs], dtype=float),
+        np.array([st[2] for st in starts], dtype=float),
+    )

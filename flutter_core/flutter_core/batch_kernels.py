@@ -1,0 +1,1088 @@
+r"""Compiled stages of the batch simulator: each one advances every running lane by one step.
+
+Every function here is a numba ``@njit`` kernel over lane arrays (shape ``(N,)``, ``(N, n)``,
+``(N, n, n)``; lane ``k`` is row ``k``). A stage loops over the lanes whose status is
+:data:`RUNNING` and repeats, per lane, the floating-point operations of the scalar class it
+stands for, in the same order (``ReducedOrderPlant.advance``, ``FullOrderPlant.advance``,
+``SelfTuningRegulator.step``, ``RecursiveLeastSquares.update``,
+``IndirectAdaptiveGmv.step``). The scalar classes compute their small matrix-vector products
+with BLAS, whose summation order (and fused multiply-adds) depend on the CPU; the kernels sum
+left to right, so a lane agrees with the scalar run to round-off, not bit for bit
+(``docs/batch-simulator.md`` gives the measured differences).
+
+The drivers (``run_*_chunk``) call the stages in the order of
+:func:`~flutter_core.simulation.simulate_closed_loop` for a range of samples; the Python loop
+in :mod:`~flutter_core.batch` calls a driver once per block of noise.
+
+Lane status codes: :data:`RUNNING`, :data:`COMPLETED`, :data:`DIVERGED`,
+:data:`ESTIMATOR_FAILED` (the RLS update overflowed; the scalar class raises
+:class:`~flutter_core.errors.FlutterCoreError` there).
+"""
+
+# ruff: noqa: PLR0917
+# (numba kernels take positional arguments only: no keyword-only parameters in @njit.)
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+from . import flight as _flight
+from .full_order import GUST_SCALE_LENGTH
+
+__all__ = [
+    "COMPLETED",
+    "DIVERGED",
+    "ESTIMATOR_FAILED",
+    "MODE_ADAPTIVE",
+    "MODE_FIXED_GAIN",
+    "MODE_OPEN_LOOP",
+    "RUNNING",
+    "full_order_matrices",
+    "reduced_coefficients",
+    "rls_update",
+    "run_full_indirect_chunk",
+    "run_full_str_chunk",
+    "run_reduced_indirect_chunk",
+    "run_reduced_str_chunk",
+]
+
+RUNNING = 0
+COMPLETED = 1
+DIVERGED = 2
+ESTIMATOR_FAILED = 3
+
+# ControllerMode values.
+MODE_OPEN_LOOP = 0
+MODE_FIXED_GAIN = 1
+MODE_ADAPTIVE = 2
+
+#: Samples before the first RLS update (``SelfTuningRegulator._WARMUP``,
+#: ``IndirectAdaptiveGmv._WARMUP``).
+WARMUP = 3
+
+# The flight-condition map of flight.modal_parameters_at, as the same floats.
+_REF_RATIO = _flight.REFERENCE_SPEED_RATIO
+_REL_FLUTTER = _flight.RELEASED_FLUTTER_SPEED_RATIO
+_REL_FREQ = _flight.RELEASED_FREQUENCY_RATIO
+_REL_GAIN = _flight.RELEASED_GAIN_RATIO
+_FLUTTER_FREQ = _flight.FLUTTER_FREQUENCY
+_REF_OMEGA = _flight._REF_OMEGA
+_REF_ZETA = _flight._REF_ZETA
+_REF_B0 = _flight._REF_B0
+_GUST_L = GUST_SCALE_LENGTH
+
+
+# -- conditions ----------------------------------------------------------------------------
+@njit(cache=True)
+def _speed_ratio(t: float, start: float, end: float, duration: float, t0: float) -> float:
+    """:func:`~flutter_core.flight.ramp_speed_ratio`."""
+    if duration <= 0.0:
+        return end if t >= t0 else start
+    frac = min(max((t - t0) / duration, 0.0), 1.0)
+    return start + (end - start) * frac
+
+
+@njit(cache=True)
+def reduced_coefficients(
+    r: float, released: bool, var_f: float, var_d: float, var_g: float, dt: float
+) -> tuple[float, float, float, float]:
+    """``(a1, a2, b0, b1)`` of :func:`~flutter_core.flight.reduced_model_at` (same operations).
+
+    Returns NaNs where the scalar map raises (a non-oscillatory damping ratio).
+    """
+    r_eff = r / _REL_FLUTTER if released else r
+    x = (r_eff - 1.0) / (_REF_RATIO - 1.0)
+    zeta = _REF_ZETA * x
+    omega = _FLUTTER_FREQ + (_REF_OMEGA - _FLUTTER_FREQ) * x
+    b0 = _REF_B0 * (r / _REF_RATIO) ** 2
+    if released:
+        omega *= _REL_FREQ
+        b0 *= _REL_GAIN
+    zeta *= 1.0 + var_d
+    if abs(zeta) >= 1.0:
+        return math.nan, math.nan, math.nan, math.nan
+    omega = omega * (1.0 + var_f)
+    b0 = b0 * (1.0 + var_g)
+    sigma = -zeta * omega
+    omega_d = omega * math.sqrt(1.0 - zeta**2)
+    a1 = -2.0 * math.exp(sigma * dt) * math.cos(omega_d * dt)
+    a2 = math.exp(2.0 * sigma * dt)
+    return a1, a2, b0, -b0
+
+
+@njit(cache=True)
+def _reduced_conditions(
+    i: int,
+    dt: float,
+    status: np.ndarray,
+    speed: np.ndarray,
+    release_index: np.ndarray,
+    variation: np.ndarray,
+    cur_r: np.ndarray,
+    cur_rel: np.ndarray,
+    coef: np.ndarray,
+) -> None:
+    """Condition schedule of ``simulate_closed_loop``: new coefficients where it changed."""
+    t = i * dt
+    for k in range(status.size):
+        if status[k] != RUNNING:
+            continue
+        r = _speed_ratio(t, speed[k, 0], speed[k, 1], speed[k, 2], speed[k, 3])
+        rel = 0 <= release_index[k] <= i
+        if r != cur_r[k] or rel != cur_rel[k]:
+            a1, a2, b0, b1 = reduced_coefficients(
+                r, rel, variation[k, 0], variation[k, 1], variation[k, 2], dt
+            )
+            coef[k, 0], coef[k, 1], coef[k, 2], coef[k, 3] = a1, a2, b0, b1
+            cur_r[k] = r
+            cur_rel[k] = rel
+
+
+@njit(cache=True)
+def full_order_matrices(
+    k: int,
+    r_in: float,
+    released: bool,
+    variation: float,
+    model: int,
+    ratios: np.ndarray,
+    flutter_speed: np.ndarray,
+    grid_a: np.ndarray,
+    grid_b1: np.ndarray,
+    grid_d1: np.ndarray,
+    grid_c: np.ndarray,
+    grid_d2: np.ndarray,
+    gust_rms: float,
+    dt: float,
+    mat_a: np.ndarray,
+    vec: np.ndarray,
+    scal: np.ndarray,
+) -> None:
+    """``FullOrderPlant._set`` for lane ``k``: interpolated matrices and the gust filter.
+
+    ``model`` indexes the stacked grids (carried or released model of the lane's
+    configuration). Writes ``mat_a[k]``, ``vec[k] = (b1, d1, c)`` and
+    ``scal[k] = (d2, phi_g, q_g)``.
+    """
+    r = r_in * (1.0 + variation)
+    g = ratios.size
+    rc = min(max(r, ratios[0]), ratios[g - 1])
+    j = 0
+    while j < g and ratios[j] <= rc:  # searchsorted(side="right")
+        j += 1
+    j = min(max(j - 1, 0), g - 2)
+    t = (rc - ratios[j]) / (ratios[j + 1] - ratios[j])
+    w0 = 1.0 - t
+    n = mat_a.shape[1]
+    for p in range(n):
+        for q in range(n):
+            mat_a[k, p, q] = w0 * grid_a[model, j, p, q] + t * grid_a[model, j + 1, p, q]
+        vec[k, 0, p] = w0 * grid_b1[model, j, p] + t * grid_b1[model, j + 1, p]
+        vec[k, 1, p] = w0 * grid_d1[model, j, p] + t * grid_d1[model, j + 1, p]
+        vec[k, 2, p] = w0 * grid_c[model, j, p] + t * grid_c[model, j + 1, p]
+    scal[k, 0] = w0 * grid_d2[model, j] + t * grid_d2[model, j + 1]
+    airspeed = r * flutter_speed[model]
+    phi_g = math.exp(-dt * airspeed / _GUST_L)
+    scal[k, 1] = phi_g
+    scal[k, 2] = gust_rms * math.sqrt(1.0 - phi_g**2)
+
+
+@njit(cache=True)
+def _full_conditions(
+    i: int,
+    dt: float,
+    status: np.ndarray,
+    speed: np.ndarray,
+    release_index: np.ndarray,
+    variation: np.ndarray,
+    models: np.ndarray,
+    cur_r: np.ndarray,
+    cur_rel: np.ndarray,
+    ratios: np.ndarray,
+    flutter_speed: np.ndarray,
+    grid_a: np.ndarray,
+    grid_b1: np.ndarray,
+    grid_d1: np.ndarray,
+    grid_c: np.ndarray,
+    grid_d2: np.ndarray,
+    gust_rms: np.ndarray,
+    mat_a: np.ndarray,
+    vec: np.ndarray,
+    scal: np.ndarray,
+) -> None:
+    t = i * dt
+    for k in range(status.size):
+        if status[k] != RUNNING:
+            continue
+        r = _speed_ratio(t, speed[k, 0], speed[k, 1], speed[k, 2], speed[k, 3])
+        rel = 0 <= release_index[k] <= i
+        if r != cur_r[k] or rel != cur_rel[k]:
+            full_order_matrices(
+                k,
+                r,
+                rel,
+                variation[k],
+                models[k, 1] if rel else models[k, 0],
+                ratios,
+                flutter_speed,
+                grid_a,
+                grid_b1,
+                grid_d1,
+                grid_c,
+                grid_d2,
+                gust_rms[k],
+                dt,
+                mat_a,
+                vec,
+                scal,
+            )
+            cur_r[k] = r
+            cur_rel[k] = rel
+
+
+# -- plants --------------------------------------------------------------------------------
+@njit(cache=True)
+def _reduced_advance(
+    status: np.ndarray,
+    u: np.ndarray,
+    noise: np.ndarray,
+    pos: int,
+    coef: np.ndarray,
+    std: np.ndarray,
+    state: np.ndarray,
+) -> None:
+    """``ReducedOrderPlant.advance``; ``state[k] = (y, y1, u1, v1)``."""
+    for k in range(status.size):
+        if status[k] != RUNNING:
+            continue
+        v = noise[k, pos, 0] * std[k, 0]
+        w = noise[k, pos, 1] * std[k, 1]
+        y, y1, u1, v1 = state[k, 0], state[k, 1], state[k, 2], state[k, 3]
+        uk = u[k]
+        y_next = (
+            -coef[k, 0] * y - coef[k, 1] * y1 + coef[k, 2] * (uk + v) + coef[k, 3] * (u1 + v1) + w
+        )
+        state[k, 0], state[k, 1], state[k, 2], state[k, 3] = y_next, y, uk, v
+
+
+@njit(cache=True)
+def _full_advance(
+    status: np.ndarray,
+    u: np.ndarray,
+    noise: np.ndarray,
+    pos: int,
+    mat_a: np.ndarray,
+    vec: np.ndarray,
+    scal: np.ndarray,
+    w_std: np.ndarray,
+    x: np.ndarray,
+    gust: np.ndarray,
+    y: np.ndarray,
+    work: np.ndarray,
+) -> None:
+    """``FullOrderPlant.advance``: ``x <- A x + B1 u + D1 g``, new gust, ``y = C x + D2 g + w``."""
+    n = x.shape[1]
+    for k in range(status.size):
+        if status[k] != RUNNING:
+            continue
+        uk = u[k]
+        g = gust[k]
+        for p in range(n):
+            acc = 0.0
+            for q in range(n):
+                acc += mat_a[k, p, q] * x[k, q]
+            work[p] = acc + vec[k, 0, p] * uk + vec[k, 1, p] * g
+        g = scal[k, 1] * g + scal[k, 2] * noise[k, pos, 0]
+        cx = 0.0
+        for p in range(n):
+            x[k, p] = work[p]
+            cx += vec[k, 2, p] * work[p]
+        gust[k] = g
+        y[k] = cx + scal[k, 0] * g + w_std[k] * noise[k, pos, 1]
+
+
+# -- divergence ----------------------------------------------------------------------------
+@njit(cache=True)
+def _check_lanes(
+    i: int,
+    y: np.ndarray,
+    limit: np.ndarray,
+    steps: np.ndarray,
+    status: np.ndarray,
+    stop: np.ndarray,
+) -> None:
+    """Lanes past their duration complete; a non-finite or too large ``y_i`` stops a lane."""
+    for k in range(status.size):
+        if status[k] != RUNNING:
+            continue
+        if i >= steps[k]:
+            status[k] = COMPLETED
+            stop[k] = i
+            continue
+        yk = y[k]
+        if not (math.isfinite(yk) and abs(yk) <= limit[k]):
+            status[k] = DIVERGED
+            stop[k] = i
+
+
+# -- estimator -----------------------------------------------------------------------------
+@njit(cache=True)
+def rls_update(
+    theta: np.ndarray,
+    p: np.ndarray,
+    x: np.ndarray,
+    target: np.ndarray,
+    beta: np.ndarray,
+    weight: np.ndarray,
+    trace_limit: np.ndarray,
+    mask: np.ndarray,
+    error: np.ndarray,
+    ok: np.ndarray,
+    work: np.ndarray,
+) -> None:
+    r"""One weighted RLS update in every lane with ``mask[k]`` (``RecursiveLeastSquares.update``).
+
+    .. math::
+
+        e = y - x^T\theta,\quad K = \frac{q P x}{\beta + q\, x^T P x},\quad
+        \theta \leftarrow \theta + K e,\quad P \leftarrow \frac{P - K (P x)^T}{\beta},
+
+    symmetrised, then scaled to ``trace_limit`` if its trace exceeds it (``inf``: no bound).
+    The weight ``q = weight[k]`` is 1 for the paper's RLS (the operations are then exactly
+    those of :meth:`~flutter_core.rls.RecursiveLeastSquares.update`); a robust (Huber)
+    update passes ``q <= 1``.
+
+    Parameters
+    ----------
+    theta : ndarray, shape (N, n)
+        Estimates, updated in place.
+    p : ndarray, shape (N, n, n)
+        Covariances, updated in place.
+    x : ndarray, shape (N, n)
+        Regressors.
+    target : ndarray, shape (N,)
+        Targets.
+    beta : ndarray, shape (N,)
+        Forgetting factors in ``(0, 1]``.
+    weight : ndarray, shape (N,)
+        Per-lane datum weights ``q`` in ``[0, 1]``.
+    trace_limit : ndarray, shape (N,)
+        Wind-up bounds (``inf``: off).
+    mask : ndarray of bool, shape (N,)
+        Lanes to update.
+    error : ndarray, shape (N,)
+        Out: a-priori errors ``y - x' theta`` of the updated lanes.
+    ok : ndarray of bool, shape (N,)
+        Out: ``False`` where the update overflowed; that lane's ``theta`` and ``P`` are left
+        unchanged (the scalar class raises :class:`~flutter_core.errors.FlutterCoreError`).
+    work : ndarray, shape (2, n, n)
+        Scratch space.
+    """
+    n = theta.shape[1]
+    px = work[0, 0]
+    pn = work[1]
+    for k in range(mask.size):
+        if not mask[k]:
+            continue
+        b = beta[k]
+        q = weight[k]
+        xpx = 0.0
+        for a in range(n):
+            acc = 0.0
+            for c in range(n):
+                acc += p[k, a, c] * x[k, c]
+            px[a] = acc
+            xpx += x[k, a] * acc
+        denom = b + q * xpx
+        pred = 0.0
+        for a in range(n):
+            pred += x[k, a] * theta[k, a]
+        e = target[k] - pred
+        error[k] = e
+        # gain a = q px_a / denom; theta and P into scratch first (unchanged on failure).
+        th_sum = 0.0
+        for a in range(n):
+            work[0, 1, a] = theta[k, a] + (q * px[a] / denom) * e
+            th_sum += work[0, 1, a]
+        for a in range(n):
+            ga = q * px[a] / denom
+            for c in range(n):
+                pn[a, c] = (p[k, a, c] - ga * px[c]) / b
+        trace = 0.0
+        for a in range(n):
+            trace += pn[a, a]
+            for c in range(a + 1, n):
+                s = 0.5 * (pn[a, c] + pn[c, a])
+                pn[a, c] = s
+                pn[c, a] = s
+        # (the diagonal is 0.5 (d + d) = d exactly)
+        scale = trace_limit[k] / trace if trace > trace_limit[k] else 1.0
+        p_sum = 0.0
+        for a in range(n):
+            for c in range(n):
+                if scale != 1.0:
+                    pn[a, c] *= scale
+                p_sum += pn[a, c]
+        if not (denom > 0.0 and math.isfinite(th_sum) and math.isfinite(p_sum)):
+            ok[k] = False
+            continue
+        ok[k] = True
+        for a in range(n):
+            theta[k, a] = work[0, 1, a]
+            for c in range(n):
+                p[k, a, c] = pn[a, c]
+
+
+# -- self-tuning regulator -----------------------------------------------------------------
+@njit(cache=True)
+def _str_events(
+    i: int,
+    status: np.ndarray,
+    switch_index: np.ndarray,
+    release_signal: np.ndarray,
+    mode: np.ndarray,
+    release_step: np.ndarray,
+) -> None:
+    """Scheduled events before sample ``i``: switch to adaptive, start the ``beta`` schedule."""
+    for k in range(status.size):
+        if status[k] != RUNNING:
+            continue
+        if switch_index[k] == i:
+            mode[k] = MODE_ADAPTIVE
+        if release_signal[k] == i:
+            release_step[k] = 0
+
+
+@njit(cache=True)
+def _release_beta(nominal: float, floor: float, step: int) -> float:
+    """``SelfTuningRegulator.beta``: ``min(beta, max(floor, 1 - 1/(p+1)))`` (``p < 0``: none)."""
+    if step < 0:
+        return nominal
+    return min(nominal, max(floor, 1.0 - 1.0 / (step + 1)))
+
+
+@njit(cache=True)
+def _str_regressor(
+    status: np.ndarray,
+    y: np.ndarray,
+    mode: np.ndarray,
+    index: np.ndarray,
+    hist: np.ndarray,
+    release_step: np.ndarray,
+    par: np.ndarray,
+    x: np.ndarray,
+    target: np.ndarray,
+    beta_used: np.ndarray,
+    adapting: np.ndarray,
+) -> None:
+    """Steps 1-2 of ``SelfTuningRegulator.step``: ``x~_{t-1}``, ``phi~_t``, ``beta``, mask.
+
+    ``hist[k] = (y1, y2, u1, u2, u3)``; ``par[k] = (g0_bar, b0_bar, limit, beta, floor)``.
+    (The plausibility gate of the coming STR goes after this stage: it edits ``y``/``target``
+    and clears ``adapting``.)
+    """
+    for k in range(status.size):
+        adapting[k] = False
+        if status[k] != RUNNING:
+            continue
+        g0 = par[k, 0]
+        x[k, 0] = hist[k, 0]
+        x[k, 1] = hist[k, 1]
+        x[k, 2] = g0 * hist[k, 3]
+        x[k, 3] = g0 * hist[k, 4]
+        target[k] = y[k] - par[k, 1] * hist[k, 2]
+        beta_used[k] = _release_beta(par[k, 3], par[k, 4], release_step[k])
+        adapting[k] = mode[k] == MODE_ADAPTIVE and index[k] >= WARMUP
+
+
+@njit(cache=True)
+def _str_law(
+    status: np.ndarray,
+    stop: np.ndarray,
+    i: int,
+    y: np.ndarray,
+    mode: np.ndarray,
+    index: np.ndarray,
+    hist: np.ndarray,
+    release_step: np.ndarray,
+    par: np.ndarray,
+    theta: np.ndarray,
+    theta0: np.ndarray,
+    x: np.ndarray,
+    target: np.ndarray,
+    adapting: np.ndarray,
+    ok: np.ndarray,
+    error: np.ndarray,
+    u_cmd: np.ndarray,
+    u_app: np.ndarray,
+    law: np.ndarray,
+) -> None:
+    """Step 3 of ``SelfTuningRegulator.step``: the law (2.28), saturation, history, schedule.
+
+    A lane whose RLS update failed stops here (``ESTIMATOR_FAILED``), its state unchanged.
+    """
+    for k in range(status.size):
+        if status[k] != RUNNING:
+            continue
+        if adapting[k] and not ok[k]:
+            status[k] = ESTIMATOR_FAILED
+            stop[k] = i
+            continue
+        if not adapting[k]:
+            pred = 0.0
+            for a in range(4):
+                pred += x[k, a] * theta[k, a]
+            error[k] = target[k] - pred
+        m = mode[k]
+        src = theta0 if m == MODE_FIXED_GAIN else theta
+        th0, th1, th2, th3 = src[k, 0], src[k, 1], src[k, 2], src[k, 3]
+        law[k, 0], law[k, 1], law[k, 2], law[k, 3] = th0, th1, th2, th3
+        yk = y[k]
+        y1, u1, u2 = hist[k, 0], hist[k, 2], hist[k, 3]
+        g0 = par[k, 0]
+        uc = (
+            0.0 if m == MODE_OPEN_LOOP else -(th0 * yk + th1 * y1 + g0 * (th2 * u1 + th3 * u2)) / g0
+        )
+        lim = par[k, 2]
+        ua = min(max(uc, -lim), lim)
+        u_cmd[k] = uc
+        u_app[k] = ua
+        hist[k, 1] = y1
+        hist[k, 0] = yk
+        hist[k, 4] = u2
+        hist[k, 3] = u1
+        hist[k, 2] = ua
+        index[k] += 1
+        if release_step[k] >= 0:
+            release_step[k] += 1
+            if _release_beta(par[k, 3], par[k, 4], release_step[k]) >= par[k, 3]:
+                release_step[k] = -1
+
+
+# -- indirect adaptive GMV -----------------------------------------------------------------
+@njit(cache=True)
+def _quadratic_radius(c0: float, c1: float, c2: float) -> float:
+    """:func:`~flutter_core.indirect.quadratic_radius` in real arithmetic."""
+    if c0 == 0.0:
+        return math.inf
+    d = c1 * c1 - 4.0 * c0 * c2
+    den = 2.0 * c0
+    if d >= 0.0:
+        s = math.sqrt(d)
+        return max(abs((-c1 + s) / den), abs((-c1 - s) / den))
+    return math.hypot(-c1 / den, math.sqrt(-d) / den)
+
+
+@njit(cache=True)
+def _indirect_stage(
+    i: int,
+    status: np.ndarray,
+    stop: np.ndarray,
+    y: np.ndarray,
+    mode: np.ndarray,
+    index: np.ndarray,
+    hist: np.ndarray,
+    psi_hist: np.ndarray,
+    c_filter: np.ndarray,
+    theta: np.ndarray,
+    p: np.ndarray,
+    par: np.ndarray,
+    fixed_law: np.ndarray,
+    design_law: np.ndarray,
+    kept: np.ndarray,
+    x: np.ndarray,
+    target: np.ndarray,
+    beta: np.ndarray,
+    weight: np.ndarray,
+    trace_limit: np.ndarray,
+    adapting: np.ndarray,
+    ok: np.ndarray,
+    error: np.ndarray,
+    rls_error: np.ndarray,
+    u_cmd: np.ndarray,
+    u_app: np.ndarray,
+    law_out: np.ndarray,
+    work: np.ndarray,
+) -> None:
+    """``IndirectAdaptiveGmv.step`` (no probe): RML update, GMV redesign, law, saturation.
+
+    ``hist[k] = (y1, y2, u1, u2, eps1, eps2)``; ``psi_hist[k] = (psi_{t-1}, psi_{t-2})``;
+    ``par[k] = (lambda', b0_min, b0_sign, c_radius_max, limit)``; a law is
+    ``(f0, f1, g0, g1, g2)``.
+    """
+    phi = np.empty(6)
+    for k in range(status.size):
+        adapting[k] = False
+        if status[k] != RUNNING:
+            continue
+        phi[0] = -hist[k, 0]
+        phi[1] = -hist[k, 1]
+        phi[2] = hist[k, 2]
+        phi[3] = hist[k, 3]
+        phi[4] = hist[k, 4]
+        phi[5] = hist[k, 5]
+        c1f, c2f = c_filter[k, 0], c_filter[k, 1]
+        pred = 0.0
+        pred_psi = 0.0
+        for a in range(6):
+            x[k, a] = phi[a] - c1f * psi_hist[k, 0, a] - c2f * psi_hist[k, 1, a]
+            pred += phi[a] * theta[k, a]
+            pred_psi += x[k, a] * theta[k, a]
+        e = y[k] - pred
+        error[k] = e
+        adapting[k] = mode[k] == MODE_ADAPTIVE and index[k] >= WARMUP
+        target[k] = e + pred_psi
+    rls_update(theta, p, x, target, beta, weight, trace_limit, adapting, rls_error, ok, work)
+    for k in range(status.size):
+        if status[k] != RUNNING:
+            continue
+        if adapting[k]:
+            if not ok[k]:
+                status[k] = ESTIMATOR_FAILED
+                stop[k] = i
+                continue
+            th = theta[k]
+            if _quadratic_radius(1.0, th[4], th[5]) < par[k, 3]:
+                c_filter[k, 0], c_filter[k, 1] = th[4], th[5]
+            # _checked_design: finite, b0 of the right sign and size, C stable, loop stable.
+            good = True
+            for a in range(6):
+                if not math.isfinite(th[a]):
+                    good = False
+            if good:
+                a1, a2, b0, b1, c1, c2 = th[0], th[1], th[2], th[3], th[4], th[5]
+                if b0 * par[k, 2] < par[k, 1] or not _quadratic_radius(1.0, c1, c2) < par[k, 3]:
+                    good = False
+                else:
+                    lam = par[k, 0]
+                    q0 = lam**2 / (1.0 * b0)
+                    g0 = 1.0 * b0 + q0
+                    if _quadratic_radius(g0, 1.0 * b1 + q0 * a1, q0 * a2) >= 1.0:
+                        good = False
+                    else:
+                        design_law[k, 0] = 1.0 * (c1 - a1)
+                        design_law[k, 1] = 1.0 * (c2 - a2)
+                        design_law[k, 2] = g0
+                        design_law[k, 3] = 1.0 * b1 + c1 * q0
+                        design_law[k, 4] = c2 * q0
+            if not good:
+                kept[k] += 1
+        m = mode[k]
+        lw = fixed_law if m == MODE_FIXED_GAIN else design_law
+        f0, f1, g0, g1, g2 = lw[k, 0], lw[k, 1], lw[k, 2], lw[k, 3], lw[k, 4]
+        law_out[k, 0], law_out[k, 1], law_out[k, 2], law_out[k, 3] = f0, f1, g1 / g0, g2 / g0
+        yk = y[k]
+        y1, u1, u2 = hist[k, 0], hist[k, 2], hist[k, 3]
+        uc = 0.0 if m == MODE_OPEN_LOOP else -(f0 * yk + f1 * y1 + g1 * u1 + g2 * u2) / g0
+        lim = par[k, 4]
+        ua = min(max(uc, -lim), lim)
+        u_cmd[k] = uc
+        u_app[k] = ua
+        pred = 0.0
+        for a in range(6):
+            pred += (-hist[k, 0] if a == 0 else -hist[k, 1] if a == 1 else hist[k, a]) * theta[k, a]
+        eps = yk - pred
+        hist[k, 5] = hist[k, 4]
+        hist[k, 4] = eps
+        hist[k, 1] = y1
+        hist[k, 0] = yk
+        hist[k, 3] = u1
+        hist[k, 2] = ua
+        for a in range(6):
+            psi_hist[k, 1, a] = psi_hist[k, 0, a]
+            psi_hist[k, 0, a] = x[k, a]
+        index[k] += 1
+
+
+# -- metrics -------------------------------------------------------------------------------
+@njit(cache=True)
+def _accumulate(
+    i: int,
+    status: np.ndarray,
+    y: np.ndarray,
+    u_cmd: np.ndarray,
+    u_app: np.ndarray,
+    q0: np.ndarray,
+    final_start: np.ndarray,
+    settle_start: np.ndarray,
+    settle_thr2: np.ndarray,
+    ring: np.ndarray,
+    acc: np.ndarray,
+    last_violation: np.ndarray,
+) -> None:
+    """Running sums of the per-lane results (:mod:`~flutter_core.batch_result`).
+
+    ``acc[k] = (sum y^2, sum u^2, saturated samples, max |u|, sum phi^2 over the final
+    window, sum y^2 over the final window, u_{t-1}, ring sum)``; ``ring[k]`` holds the last
+    ``W`` values of ``y^2`` for the 1 s moving rms.
+    """
+    w = ring.shape[1]
+    for k in range(status.size):
+        if status[k] != RUNNING:
+            continue
+        yk = y[k]
+        ua = u_app[k]
+        y2 = yk * yk
+        acc[k, 0] += y2
+        acc[k, 1] += ua * ua
+        if ua != u_cmd[k]:
+            acc[k, 2] += 1.0
+        acc[k, 3] = max(acc[k, 3], abs(ua))
+        if i >= final_start[k]:
+            phi = yk + q0[k] * acc[k, 6]
+            acc[k, 4] += phi * phi
+            acc[k, 5] += y2
+        acc[k, 6] = ua
+        # 1 s moving rms of y over windows entirely after the settling event.
+        e = settle_start[k]
+        if e >= 0 and i >= e:
+            slot = (i - e) % w
+            if slot == 0:  # exact re-summation once per window length: no drift
+                s = 0.0
+                for j in range(w):
+                    s += ring[k, j]
+                acc[k, 7] = s
+            acc[k, 7] += y2 - ring[k, slot]
+            ring[k, slot] = y2
+            if i - e >= w - 1 and not acc[k, 7] / w <= settle_thr2[k]:
+                last_violation[k] = i
+
+
+@njit(cache=True)
+def _record(
+    i: int,
+    status: np.ndarray,
+    rec_f: np.ndarray,
+    rec_theta: np.ndarray,
+    rec_i: np.ndarray,
+    y: np.ndarray,
+    u_cmd: np.ndarray,
+    u_app: np.ndarray,
+    beta: np.ndarray,
+    error: np.ndarray,
+    p: np.ndarray,
+    law: np.ndarray,
+    speed: np.ndarray,
+    released: np.ndarray,
+    mode: np.ndarray,
+    adapting: np.ndarray,
+) -> None:
+    """Trajectories for the equivalence tests (``rec_f[k, :, i] = y, u_cmd, u_app, beta,
+    prediction error, trace P, V/Vf``; ``rec_i[k, :, i] = mode, adapting, released``)."""
+    n = p.shape[1]
+    for k in range(status.size):
+        if status[k] != RUNNING:
+            continue
+        tr = 0.0
+        for a in range(n):
+            tr += p[k, a, a]
+        rec_f[k, 0, i] = y[k]
+        rec_f[k, 1, i] = u_cmd[k]
+        rec_f[k, 2, i] = u_app[k]
+        rec_f[k, 3, i] = beta[k]
+        rec_f[k, 4, i] = error[k]
+        rec_f[k, 5, i] = tr
+        rec_f[k, 6, i] = speed[k]
+        for a in range(4):
+            rec_theta[k, i, a] = law[k, a]
+        rec_i[k, 0, i] = mode[k]
+        rec_i[k, 1, i] = adapting[k]
+        rec_i[k, 2, i] = released[k]
+
+
+# -- drivers -------------------------------------------------------------------------------
+@njit(cache=True)
+def run_reduced_str_chunk(
+    i0: int,
+    i1: int,
+    d0: int,
+    dt: float,
+    noise: np.ndarray,
+    lanes: tuple,
+    plant: tuple,
+    ctrl: tuple,
+    metrics: tuple,
+    record: bool,
+    rec: tuple,
+) -> None:
+    """Samples ``i0 <= i < i1`` of reduced-order lanes with the STR (any mode).
+
+    ``noise[k, d - d0]`` is draw ``d`` of lane ``k``; sample ``i`` advances with draw ``i + 1``.
+    """
+    status, stop, steps, limit, speed, release_index = lanes
+    variation, cur_r, cur_rel, coef, std, state = plant
+    (
+        mode,
+        index,
+        hist,
+        release_step,
+        par,
+        theta,
+        p,
+        theta0,
+        switch_index,
+        release_signal,
+        trace_limit,
+    ) = ctrl
+    q0, final_start, settle_start, settle_thr2, ring, acc, last_violation = metrics
+    rec_f, rec_theta, rec_i = rec
+    n = status.size
+    x = np.empty((n, 4))
+    target = np.empty(n)
+    beta = np.empty(n)
+    weight = np.ones(n)
+    adapting = np.zeros(n, dtype=np.bool_)
+    ok = np.ones(n, dtype=np.bool_)
+    error = np.empty(n)
+    u_cmd = np.zeros(n)
+    u_app = np.zeros(n)
+    law = np.empty((n, 4))
+    work = np.empty((2, 4, 4))
+    y = np.empty(n)
+    for i in range(i0, i1):
+        for k in range(n):
+            y[k] = state[k, 0]
+        _str_events(i, status, switch_index, release_signal, mode, release_step)
+        _reduced_conditions(i, dt, status, speed, release_index, variation, cur_r, cur_rel, coef)
+        _check_lanes(i, y, limit, steps, status, stop)
+        _str_regressor(status, y, mode, index, hist, release_step, par, x, target, beta, adapting)
+        rls_update(theta, p, x, target, beta, weight, trace_limit, adapting, error, ok, work)
+        _str_law(
+            status, stop, i, y, mode, index, hist, release_step, par, theta, theta0, x, target,
+            adapting, ok, error, u_cmd, u_app, law,
+        )  # fmt: skip
+        _accumulate(
+            i, status, y, u_cmd, u_app, q0, final_start, settle_start, settle_thr2, ring, acc,
+            last_violation,
+        )  # fmt: skip
+        if record:
+            _record(
+                i, status, rec_f, rec_theta, rec_i, y, u_cmd, u_app, beta, error, p, law, cur_r,
+                cur_rel, mode, adapting,
+            )  # fmt: skip
+        _reduced_advance(status, u_app, noise, i + 1 - d0, coef, std, state)
+
+
+@njit(cache=True)
+def run_full_str_chunk(
+    i0: int,
+    i1: int,
+    d0: int,
+    dt: float,
+    noise: np.ndarray,
+    lanes: tuple,
+    plant: tuple,
+    grids: tuple,
+    ctrl: tuple,
+    metrics: tuple,
+    record: bool,
+    rec: tuple,
+) -> None:
+    """Samples ``i0 <= i < i1`` of full-order lanes with the STR (any mode)."""
+    status, stop, steps, limit, speed, release_index = lanes
+    variation, models, cur_r, cur_rel, gust_rms, w_std, mat_a, vec, scal, xs, gust, yp = plant
+    ratios, flutter_speed, grid_a, grid_b1, grid_d1, grid_c, grid_d2 = grids
+    (
+        mode,
+        index,
+        hist,
+        release_step,
+        par,
+        theta,
+        p,
+        theta0,
+        switch_index,
+        release_signal,
+        trace_limit,
+    ) = ctrl
+    q0, final_start, settle_start, settle_thr2, ring, acc, last_violation = metrics
+    rec_f, rec_theta, rec_i = rec
+    n = status.size
+    x = np.empty((n, 4))
+    target = np.empty(n)
+    beta = np.empty(n)
+    weight = np.ones(n)
+    adapting = np.zeros(n, dtype=np.bool_)
+    ok = np.ones(n, dtype=np.bool_)
+    error = np.empty(n)
+    u_cmd = np.zeros(n)
+    u_app = np.zeros(n)
+    law = np.empty((n, 4))
+    work = np.empty((2, 4, 4))
+    pwork = np.empty(xs.shape[1])
+    for i in range(i0, i1):
+        _str_events(i, status, switch_index, release_signal, mode, release_step)
+        _full_conditions(
+            i, dt, status, speed, release_index, variation, models, cur_r, cur_rel, ratios,
+            flutter_speed, grid_a, grid_b1, grid_d1, grid_c, grid_d2, gust_rms, mat_a, vec, scal,
+        )  # fmt: skip
+        _check_lanes(i, yp, limit, steps, status, stop)
+        _str_regressor(status, yp, mode, index, hist, release_step, par, x, target, beta, adapting)
+        rls_update(theta, p, x, target, beta, weight, trace_limit, adapting, error, ok, work)
+        _str_law(
+            status, stop, i, yp, mode, index, hist, release_step, par, theta, theta0, x, target,
+            adapting, ok, error, u_cmd, u_app, law,
+        )  # fmt: skip
+        _accumulate(
+            i, status, yp, u_cmd, u_app, q0, final_start, settle_start, settle_thr2, ring, acc,
+            last_violation,
+        )  # fmt: skip
+        if record:
+            _record(
+                i, status, rec_f, rec_theta, rec_i, yp, u_cmd, u_app, beta, error, p, law, cur_r,
+                cur_rel, mode, adapting,
+            )  # fmt: skip
+        _full_advance(
+            status, u_app, noise, i + 1 - d0, mat_a, vec, scal, w_std, xs, gust, yp, pwork
+        )
+
+
+@njit(cache=True)
+def _indirect_step_all(
+    i: int, status: np.ndarray, stop: np.ndarray, y: np.ndarray, ctrl: tuple, scratch: tuple
+) -> None:
+    (
+        mode,
+        index,
+        hist,
+        psi_hist,
+        c_filter,
+        theta,
+        p,
+        par,
+        fixed_law,
+        design_law,
+        kept,
+        _switch_index,
+        beta_nom,
+        trace_limit,
+    ) = ctrl
+    (x, target, weight, adapting, ok, error, rls_error, u_cmd, u_app, law, work) = scratch
+    _indirect_stage(
+        i, status, stop, y, mode, index, hist, psi_hist, c_filter, theta, p, par, fixed_law,
+        design_law, kept, x, target, beta_nom, weight, trace_limit, adapting, ok, error,
+        rls_error, u_cmd, u_app, law, work,
+    )  # fmt: skip
+
+
+@njit(cache=True)
+def _indirect_events(
+    i: int, status: np.ndarray, switch_index: np.ndarray, mode: np.ndarray
+) -> None:
+    for k in range(status.size):
+        if status[k] == RUNNING and switch_index[k] == i:
+            mode[k] = MODE_ADAPTIVE
+
+
+@njit(cache=True)
+def _indirect_scratch(n: int) -> tuple:
+    return (
+        np.empty((n, 6)),
+        np.empty(n),
+        np.ones(n),
+        np.zeros(n, dtype=np.bool_),
+        np.ones(n, dtype=np.bool_),
+        np.empty(n),
+        np.empty(n),
+        np.zeros(n),
+        np.zeros(n),
+        np.empty((n, 4)),
+        np.empty((2, 6, 6)),
+    )
+
+
+@njit(cache=True)
+def run_reduced_indirect_chunk(
+    i0: int,
+    i1: int,
+    d0: int,
+    dt: float,
+    noise: np.ndarray,
+    lanes: tuple,
+    plant: tuple,
+    ctrl: tuple,
+    metrics: tuple,
+    record: bool,
+    rec: tuple,
+) -> None:
+    """Samples ``i0 <= i < i1`` of reduced-order lanes with the indirect adaptive GMV."""
+    status, stop, steps, limit, speed, release_index = lanes
+    variation, cur_r, cur_rel, coef, std, state = plant
+    q0, final_start, settle_start, settle_thr2, ring, acc, last_violation = metrics
+    rec_f, rec_theta, rec_i = rec
+    mode, p, switch_index, beta_nom = ctrl[0], ctrl[6], ctrl[11], ctrl[12]
+    n = status.size
+    scratch = _indirect_scratch(n)
+    adapting, error, u_cmd, u_app, law = (
+        scratch[3], scratch[5], scratch[7], scratch[8], scratch[9]
+    )  # fmt: skip
+    y = np.empty(n)
+    for i in range(i0, i1):
+        for k in range(n):
+            y[k] = state[k, 0]
+        _indirect_events(i, status, switch_index, mode)
+        _reduced_conditions(i, dt, status, speed, release_index, variation, cur_r, cur_rel, coef)
+        _check_lanes(i, y, limit, steps, status, stop)
+        _indirect_step_all(i, status, stop, y, ctrl, scratch)
+        _accumulate(
+            i, status, y, u_cmd, u_app, q0, final_start, settle_start, settle_thr2, ring, acc,
+            last_violation,
+        )  # fmt: skip
+        if record:
+            _record(
+                i, status, rec_f, rec_theta, rec_i, y, u_cmd, u_app, beta_nom, error, p, law,
+                cur_r, cur_rel, mode, adapting,
+            )  # fmt: skip
+        _reduced_advance(status, u_app, noise, i + 1 - d0, coef, std, state)
+
+
+@njit(cache=True)
+def run_full_indirect_chunk(
+    i0: int,
+    i1: int,
+    d0: int,
+    dt: float,
+    noise: np.ndarray,
+    lanes: tuple,
+    plant: tuple,
+    grids: tuple,
+    ctrl: tuple,
+    metrics: tuple,
+    record: bool,
+    rec: tuple,
+) -> None:
+    """Samples ``i0 <= i < i1`` of full-order lanes with the indirect adaptive GMV."""
+    status, stop, steps, limit, speed, release_index = lanes
+    variation, models, cur_r, cur_rel, gust_rms, w_std, mat_a, vec, scal, xs, gust, yp = plant
+    ratios, flutter_speed, grid_a, grid_b1, grid_d1, grid_c, grid_d2 = grids
+    q0, final_start, settle_start, settle_thr2, ring, acc, last_violation = metrics
+    rec_f, rec_theta, rec_i = rec
+    mode, p, switch_index, beta_nom = ctrl[0], ctrl[6], ctrl[11], ctrl[12]
+    n = status.size
+    scratch = _indirect_scratch(n)
+    adapting, error, u_cmd, u_app, law = (
+        scratch[3], scratch[5], scratch[7], scratch[8], scratch[9]
+    )  # fmt: skip
+    pwork = np.empty(xs.shape[1])
+    for i in range(i0, i1):
+        _indirect_events(i, status, switch_index, mode)
+        _full_conditions(
+            i, dt, status, speed, release_index, variation, models, cur_r, cur_rel, ratios,
+            flutter_speed, grid_a, grid_b1, grid_d1, grid_c, grid_d2, gust_rms, mat_a, vec, scal,
+        )  # fmt: skip
+        _check_lanes(i, yp, limit, steps, status, stop)
+        _indirect_step_all(i, status, stop, yp, ctrl, scratch)
+        _accumulate(
+            i, status, yp, u_cmd, u_app, q0, final_start, settle_start, settle_thr2, ring, acc,
+            last_violation,
+        )  # fmt: skip
+        if record:
+            _record(
+                i, status, rec_f, rec_theta, rec_i, yp, u_cmd, u_app, beta_nom, error, p, law,
+                cur_r, cur_rel, mode, adapting,
+            )  # fmt: skip
+        _full_advance(
+            status, u_app, noise, i + 1 - d0, mat_a, vec, scal, w_std, xs, gust, yp, pwork
+        )
