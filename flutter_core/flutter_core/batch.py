@@ -62,28 +62,55 @@ class _Group(NamedTuple):
     acc: NDArray[np.float64]
     last_violation: NDArray[np.int64]
     laws_kept: NDArray[np.int64]
+    xi: NDArray[np.float64]
+    threshold: NDArray[np.float64]
+    settle_start: NDArray[np.int64]
     traces: list[LaneTrace] | None
 
 
-def _metric_arrays(specs: Sequence[LaneSpec], settings: MetricSettings, w: int) -> _Tuple:
-    n = len(specs)
-    refs = [lane_reference(s) for s in specs]
+def _classes(specs: Sequence[LaneSpec]) -> tuple[list[LaneSpec], NDArray[np.int64]]:
+    """One representative per set of lanes that differ only in their seed, and each lane's set.
+
+    Everything but the noise is computed once per set (design, ``P0``, references, ...).
+    """
+    index: dict[tuple[object, ...], int] = {}
+    reps: list[LaneSpec] = []
+    cls = np.empty(len(specs), dtype=np.int64)
+    for k, s in enumerate(specs):
+        key = tuple(v for name, v in vars(s).items() if name != "seed")
+        c = index.get(key)
+        if c is None:
+            c = index[key] = len(reps)
+            reps.append(s)
+        cls[k] = c
+    return reps, cls
+
+
+def _expand(arrays: _Tuple, cls: NDArray[np.int64]) -> _Tuple:
+    return tuple(np.ascontiguousarray(a[cls]) for a in arrays)
+
+
+def _metric_arrays(
+    reps: Sequence[LaneSpec], cls: NDArray[np.int64], settings: MetricSettings, w: int
+) -> tuple[_Tuple, NDArray[np.float64], NDArray[np.float64]]:
+    n = cls.size
+    refs = [lane_reference(s) for s in reps]
     q0 = np.array([r.q0_bar for r in refs], dtype=float)
     final_start = np.array(
-        [max(0, s.steps - round(settings.final_window / s.dt)) for s in specs], dtype=np.int64
+        [max(0, s.steps - round(settings.final_window / s.dt)) for s in reps], dtype=np.int64
     )
-    settle_start = np.array([settle_index(s) for s in specs], dtype=np.int64)
+    settle_start = np.array([settle_index(s) for s in reps], dtype=np.int64)
     thr = np.array([settings.settle_factor * r.rms_y_optimal for r in refs], dtype=float)
     thr2 = np.where(np.isfinite(thr), thr * thr, np.nan)
-    return (
-        q0,
-        final_start,
-        settle_start,
-        thr2,
+    xi = np.array([r.xi for r in refs], dtype=float)
+    metrics = (
+        *_expand((q0, final_start, settle_start, thr2), cls),
         np.zeros((n, w)),
         np.zeros((n, 8)),
         np.full(n, -1, dtype=np.int64),
+        np.zeros(n, dtype=np.int64),
     )
+    return metrics, xi[cls], thr[cls]
 
 
 def _run_group(
@@ -96,14 +123,16 @@ def _run_group(
     n = len(specs)
     dt = specs[0].dt
     w = max(1, round(settings.settle_window / dt))
-    lanes = lane_arrays(specs)
+    reps, cls = _classes(specs)
+    lanes = lane_arrays(reps)
+    lanes = type(lanes)(*_expand(tuple(lanes), cls))
     noise = NoiseStreams([s.seed for s in specs], chunk)
     noise.fill()
     first = noise.buffer[:, 0, :].copy()
     plant_kind = specs[0].plant
     indirect = specs[0].controller is ControllerKind.INDIRECT
-    ctrl = indirect_lanes(specs) if indirect else str_lanes(specs)
-    metrics = _metric_arrays(specs, settings, w)
+    ctrl = _expand(indirect_lanes(reps) if indirect else str_lanes(reps), cls)
+    metrics, xi, thr = _metric_arrays(reps, cls, settings, w)
     max_steps = int(lanes.steps.max())
     if record:
         rec: _Tuple = (
@@ -115,21 +144,31 @@ def _run_group(
         rec = (np.empty((1, 7, 1)), np.empty((1, 1, 4)), np.empty((1, 3, 1), dtype=np.int64))
     run: Callable[..., None]
     if plant_kind is PlantKind.REDUCED:
-        plant: _Tuple = tuple(reduced_lanes(specs, first))
+        plant: _Tuple = tuple(reduced_lanes(reps, first, cls))
         run = kern.run_reduced_indirect_chunk if indirect else kern.run_reduced_str_chunk
 
         def step(i0: int, i1: int, d0: int) -> None:
             run(i0, i1, d0, dt, noise.buffer, tuple(lanes), plant, ctrl, metrics, record, rec)
 
     else:
-        full = full_order_lanes(specs, first)
+        full = full_order_lanes(reps, first, cls)
         run = kern.run_full_indirect_chunk if indirect else kern.run_full_str_chunk
 
         def step(i0: int, i1: int, d0: int) -> None:
             run(
-                i0, i1, d0, dt, noise.buffer, tuple(lanes), full.plant, full.grids, ctrl,
-                metrics, record, rec,
-            )  # fmt: skip
+                i0,
+                i1,
+                d0,
+                dt,
+                noise.buffer,
+                tuple(lanes),
+                full.plant,
+                full.grids,
+                ctrl,
+                metrics,
+                record,
+                rec,
+            )
 
     # Sample i advances the plant with draw i + 1; the buffer holds draws [d0, d0 + chunk).
     i, d0 = 0, 0
@@ -145,7 +184,17 @@ def _run_group(
     lanes.stop[running] = lanes.steps[running]
     kept = ctrl[10] if indirect else np.zeros(n, dtype=np.int64)
     traces = _traces(specs, lanes.status, lanes.stop, rec, metrics[0]) if record else None
-    return _Group(lanes.status, lanes.stop, metrics[5], metrics[6], kept, traces)
+    return _Group(
+        lanes.status,
+        lanes.stop,
+        metrics[5],
+        metrics[6],
+        kept,
+        xi,
+        thr,
+        metrics[2],
+        traces,
+    )
 
 
 def _traces(
@@ -233,12 +282,16 @@ def simulate_batch(
     acc = np.zeros((n, 8))
     last_violation = np.full(n, -1, dtype=np.int64)
     kept = np.zeros(n, dtype=np.int64)
+    xi = np.zeros(n)
+    thr = np.zeros(n)
+    settle_start = np.zeros(n, dtype=np.int64)
     traces: list[LaneTrace | None] = [None] * n
     for idx in groups.values():
         g = _run_group([specs[k] for k in idx], record=record, chunk=int(chunk), settings=settings)
         sel = np.array(idx)
         status[sel], stop[sel], acc[sel] = g.status, g.stop, g.acc
         last_violation[sel], kept[sel] = g.last_violation, g.laws_kept
+        xi[sel], thr[sel], settle_start[sel] = g.xi, g.threshold, g.settle_start
         if g.traces is not None:
             for k, tr in zip(idx, g.traces, strict=True):
                 traces[k] = tr
@@ -249,6 +302,9 @@ def simulate_batch(
         acc=acc,
         last_violation=last_violation,
         kept=kept,
+        xi=xi,
+        thr=thr,
+        e=settle_start,
         traces=traces,
         settings=settings,
         record=record,
@@ -263,28 +319,25 @@ def _result(
     acc: NDArray[np.float64],
     last_violation: NDArray[np.int64],
     kept: NDArray[np.int64],
+    xi: NDArray[np.float64],
+    thr: NDArray[np.float64],
+    e: NDArray[np.int64],
     traces: list[LaneTrace | None],
     settings: MetricSettings,
     record: bool,
 ) -> BatchResult:
     n = len(specs)
-    dt = np.array([s.dt for s in specs])
+    dt = specs[0].dt
     steps = np.array([s.steps for s in specs])
-    refs = [lane_reference(s) for s in specs]
-    xi = np.array([r.xi for r in refs])
-    thr = np.array([settings.settle_factor * r.rms_y_optimal for r in refs])
     done = status == LaneStatus.COMPLETED
     processed = np.maximum(stop, 1)
     inf = np.full(n, math.inf)
-    final_n = np.array(
-        [min(s.steps, round(settings.final_window / s.dt)) for s in specs], dtype=float
-    )
+    final_n = np.minimum(steps, round(settings.final_window / dt)).astype(float)
     rms_y = np.where(done, np.sqrt(acc[:, 0] / processed), inf)
     rms_u = np.where(done, np.sqrt(acc[:, 1] / processed), inf)
     cost = np.where(done, acc[:, 4] / final_n, inf)
     rms_final = np.where(done, np.sqrt(acc[:, 5] / final_n), inf)
-    w = max(1, round(settings.settle_window / specs[0].dt))
-    e = np.array([settle_index(s) for s in specs])
+    w = max(1, round(settings.settle_window / dt))
     first_window = e + w - 1
     settled = done & np.isfinite(thr) & (first_window <= steps - 1) & (last_violation < steps - 1)
     settle = np.where(last_violation >= first_window, (last_violation + 1 - first_window) * dt, 0.0)

@@ -50,6 +50,11 @@ def _p0(config: StrConfig) -> NDArray[np.float64]:
     return initial_covariance(config)
 
 
+@functools.cache
+def _theta0(config: StrConfig) -> tuple[float, float, float, float]:
+    return config.initial_theta
+
+
 def _index(value: int | None) -> int:
     return -1 if value is None else int(value)
 
@@ -68,7 +73,7 @@ def str_lanes(specs: Sequence[LaneSpec]) -> tuple[np.ndarray, ...]:
         [(c.g0_bar, c.b0_value, c.actuator_limit, c.beta, c.release_beta_min) for c in cfgs],
         dtype=float,
     ).reshape(n, 5)
-    theta0 = np.array([c.initial_theta for c in cfgs], dtype=float).reshape(n, 4)
+    theta0 = np.array([_theta0(c) for c in cfgs], dtype=float).reshape(n, 4)
     p = np.array([_p0(c) for c in cfgs], dtype=float).reshape(n, 4, 4)
     switch = np.array([_index(s.switch_index) for s in specs], dtype=np.int64)
     signal = np.array(

@@ -62,6 +62,9 @@ MODE_ADAPTIVE = 2
 #: ``IndirectAdaptiveGmv._WARMUP``).
 WARMUP = 3
 
+#: Lanes advanced together through a block of samples (their state stays in cache).
+LANE_BLOCK = 128
+
 # The flight-condition map of flight.modal_parameters_at, as the same floats.
 _REF_RATIO = _flight.REFERENCE_SPEED_RATIO
 _REL_FLUTTER = _flight.RELEASED_FLUTTER_SPEED_RATIO
@@ -114,6 +117,8 @@ def reduced_coefficients(
 
 @njit(cache=True)
 def _reduced_conditions(
+    k0: int,
+    k1: int,
     i: int,
     dt: float,
     status: np.ndarray,
@@ -126,7 +131,7 @@ def _reduced_conditions(
 ) -> None:
     """Condition schedule of ``simulate_closed_loop``: new coefficients where it changed."""
     t = i * dt
-    for k in range(status.size):
+    for k in range(k0, k1):
         if status[k] != RUNNING:
             continue
         r = _speed_ratio(t, speed[k, 0], speed[k, 1], speed[k, 2], speed[k, 3])
@@ -191,6 +196,8 @@ def full_order_matrices(
 
 @njit(cache=True)
 def _full_conditions(
+    k0: int,
+    k1: int,
     i: int,
     dt: float,
     status: np.ndarray,
@@ -213,7 +220,7 @@ def _full_conditions(
     scal: np.ndarray,
 ) -> None:
     t = i * dt
-    for k in range(status.size):
+    for k in range(k0, k1):
         if status[k] != RUNNING:
             continue
         r = _speed_ratio(t, speed[k, 0], speed[k, 1], speed[k, 2], speed[k, 3])
@@ -245,6 +252,8 @@ def _full_conditions(
 # -- plants --------------------------------------------------------------------------------
 @njit(cache=True)
 def _reduced_advance(
+    k0: int,
+    k1: int,
     status: np.ndarray,
     u: np.ndarray,
     noise: np.ndarray,
@@ -254,7 +263,7 @@ def _reduced_advance(
     state: np.ndarray,
 ) -> None:
     """``ReducedOrderPlant.advance``; ``state[k] = (y, y1, u1, v1)``."""
-    for k in range(status.size):
+    for k in range(k0, k1):
         if status[k] != RUNNING:
             continue
         v = noise[k, pos, 0] * std[k, 0]
@@ -269,6 +278,8 @@ def _reduced_advance(
 
 @njit(cache=True)
 def _full_advance(
+    k0: int,
+    k1: int,
     status: np.ndarray,
     u: np.ndarray,
     noise: np.ndarray,
@@ -284,7 +295,7 @@ def _full_advance(
 ) -> None:
     """``FullOrderPlant.advance``: ``x <- A x + B1 u + D1 g``, new gust, ``y = C x + D2 g + w``."""
     n = x.shape[1]
-    for k in range(status.size):
+    for k in range(k0, k1):
         if status[k] != RUNNING:
             continue
         uk = u[k]
@@ -306,6 +317,8 @@ def _full_advance(
 # -- divergence ----------------------------------------------------------------------------
 @njit(cache=True)
 def _check_lanes(
+    k0: int,
+    k1: int,
     i: int,
     y: np.ndarray,
     limit: np.ndarray,
@@ -314,7 +327,7 @@ def _check_lanes(
     stop: np.ndarray,
 ) -> None:
     """Lanes past their duration complete; a non-finite or too large ``y_i`` stops a lane."""
-    for k in range(status.size):
+    for k in range(k0, k1):
         if status[k] != RUNNING:
             continue
         if i >= steps[k]:
@@ -330,6 +343,8 @@ def _check_lanes(
 # -- estimator -----------------------------------------------------------------------------
 @njit(cache=True)
 def rls_update(
+    k0: int,
+    k1: int,
     theta: np.ndarray,
     p: np.ndarray,
     x: np.ndarray,
@@ -383,7 +398,7 @@ def rls_update(
     n = theta.shape[1]
     px = work[0, 0]
     pn = work[1]
-    for k in range(mask.size):
+    for k in range(k0, k1):
         if not mask[k]:
             continue
         b = beta[k]
@@ -438,6 +453,8 @@ def rls_update(
 # -- self-tuning regulator -----------------------------------------------------------------
 @njit(cache=True)
 def _str_events(
+    k0: int,
+    k1: int,
     i: int,
     status: np.ndarray,
     switch_index: np.ndarray,
@@ -446,7 +463,7 @@ def _str_events(
     release_step: np.ndarray,
 ) -> None:
     """Scheduled events before sample ``i``: switch to adaptive, start the ``beta`` schedule."""
-    for k in range(status.size):
+    for k in range(k0, k1):
         if status[k] != RUNNING:
             continue
         if switch_index[k] == i:
@@ -465,6 +482,8 @@ def _release_beta(nominal: float, floor: float, step: int) -> float:
 
 @njit(cache=True)
 def _str_regressor(
+    k0: int,
+    k1: int,
     status: np.ndarray,
     y: np.ndarray,
     mode: np.ndarray,
@@ -483,7 +502,7 @@ def _str_regressor(
     (The plausibility gate of the coming STR goes after this stage: it edits ``y``/``target``
     and clears ``adapting``.)
     """
-    for k in range(status.size):
+    for k in range(k0, k1):
         adapting[k] = False
         if status[k] != RUNNING:
             continue
@@ -499,6 +518,8 @@ def _str_regressor(
 
 @njit(cache=True)
 def _str_law(
+    k0: int,
+    k1: int,
     status: np.ndarray,
     stop: np.ndarray,
     i: int,
@@ -523,7 +544,7 @@ def _str_law(
 
     A lane whose RLS update failed stops here (``ESTIMATOR_FAILED``), its state unchanged.
     """
-    for k in range(status.size):
+    for k in range(k0, k1):
         if status[k] != RUNNING:
             continue
         if adapting[k] and not ok[k]:
@@ -577,6 +598,8 @@ def _quadratic_radius(c0: float, c1: float, c2: float) -> float:
 
 @njit(cache=True)
 def _indirect_stage(
+    k0: int,
+    k1: int,
     i: int,
     status: np.ndarray,
     stop: np.ndarray,
@@ -613,7 +636,7 @@ def _indirect_stage(
     ``(f0, f1, g0, g1, g2)``.
     """
     phi = np.empty(6)
-    for k in range(status.size):
+    for k in range(k0, k1):
         adapting[k] = False
         if status[k] != RUNNING:
             continue
@@ -634,8 +657,10 @@ def _indirect_stage(
         error[k] = e
         adapting[k] = mode[k] == MODE_ADAPTIVE and index[k] >= WARMUP
         target[k] = e + pred_psi
-    rls_update(theta, p, x, target, beta, weight, trace_limit, adapting, rls_error, ok, work)
-    for k in range(status.size):
+    rls_update(
+        k0, k1, theta, p, x, target, beta, weight, trace_limit, adapting, rls_error, ok, work
+    )
+    for k in range(k0, k1):
         if status[k] != RUNNING:
             continue
         if adapting[k]:
@@ -699,6 +724,8 @@ def _indirect_stage(
 # -- metrics -------------------------------------------------------------------------------
 @njit(cache=True)
 def _accumulate(
+    k0: int,
+    k1: int,
     i: int,
     status: np.ndarray,
     y: np.ndarray,
@@ -711,6 +738,7 @@ def _accumulate(
     ring: np.ndarray,
     acc: np.ndarray,
     last_violation: np.ndarray,
+    ring_slot: np.ndarray,
 ) -> None:
     """Running sums of the per-lane results (:mod:`~flutter_core.batch_result`).
 
@@ -719,7 +747,7 @@ def _accumulate(
     ``W`` values of ``y^2`` for the 1 s moving rms.
     """
     w = ring.shape[1]
-    for k in range(status.size):
+    for k in range(k0, k1):
         if status[k] != RUNNING:
             continue
         yk = y[k]
@@ -738,7 +766,8 @@ def _accumulate(
         # 1 s moving rms of y over windows entirely after the settling event.
         e = settle_start[k]
         if e >= 0 and i >= e:
-            slot = (i - e) % w
+            slot = ring_slot[k]
+            ring_slot[k] = slot + 1 if slot + 1 < w else 0
             if slot == 0:  # exact re-summation once per window length: no drift
                 s = 0.0
                 for j in range(w):
@@ -752,6 +781,8 @@ def _accumulate(
 
 @njit(cache=True)
 def _record(
+    k0: int,
+    k1: int,
     i: int,
     status: np.ndarray,
     rec_f: np.ndarray,
@@ -772,7 +803,7 @@ def _record(
     """Trajectories for the equivalence tests (``rec_f[k, :, i] = y, u_cmd, u_app, beta,
     prediction error, trace P, V/Vf``; ``rec_i[k, :, i] = mode, adapting, released``)."""
     n = p.shape[1]
-    for k in range(status.size):
+    for k in range(k0, k1):
         if status[k] != RUNNING:
             continue
         tr = 0.0
@@ -826,7 +857,7 @@ def run_reduced_str_chunk(
         release_signal,
         trace_limit,
     ) = ctrl
-    q0, final_start, settle_start, settle_thr2, ring, acc, last_violation = metrics
+    q0, final_start, settle_start, settle_thr2, ring, acc, last_violation, ring_slot = metrics
     rec_f, rec_theta, rec_i = rec
     n = status.size
     x = np.empty((n, 4))
@@ -841,28 +872,84 @@ def run_reduced_str_chunk(
     law = np.empty((n, 4))
     work = np.empty((2, 4, 4))
     y = np.empty(n)
-    for i in range(i0, i1):
-        for k in range(n):
-            y[k] = state[k, 0]
-        _str_events(i, status, switch_index, release_signal, mode, release_step)
-        _reduced_conditions(i, dt, status, speed, release_index, variation, cur_r, cur_rel, coef)
-        _check_lanes(i, y, limit, steps, status, stop)
-        _str_regressor(status, y, mode, index, hist, release_step, par, x, target, beta, adapting)
-        rls_update(theta, p, x, target, beta, weight, trace_limit, adapting, error, ok, work)
-        _str_law(
-            status, stop, i, y, mode, index, hist, release_step, par, theta, theta0, x, target,
-            adapting, ok, error, u_cmd, u_app, law,
-        )  # fmt: skip
-        _accumulate(
-            i, status, y, u_cmd, u_app, q0, final_start, settle_start, settle_thr2, ring, acc,
-            last_violation,
-        )  # fmt: skip
-        if record:
-            _record(
-                i, status, rec_f, rec_theta, rec_i, y, u_cmd, u_app, beta, error, p, law, cur_r,
-                cur_rel, mode, adapting,
-            )  # fmt: skip
-        _reduced_advance(status, u_app, noise, i + 1 - d0, coef, std, state)
+    for k0 in range(0, n, LANE_BLOCK):
+        k1 = min(n, k0 + LANE_BLOCK)
+        for i in range(i0, i1):
+            for k in range(k0, k1):
+                y[k] = state[k, 0]
+            _str_events(k0, k1, i, status, switch_index, release_signal, mode, release_step)
+            _reduced_conditions(
+                k0, k1, i, dt, status, speed, release_index, variation, cur_r, cur_rel, coef
+            )
+            _check_lanes(k0, k1, i, y, limit, steps, status, stop)
+            _str_regressor(
+                k0, k1, status, y, mode, index, hist, release_step, par, x, target, beta, adapting
+            )
+            rls_update(
+                k0, k1, theta, p, x, target, beta, weight, trace_limit, adapting, error, ok, work
+            )
+            _str_law(
+                k0,
+                k1,
+                status,
+                stop,
+                i,
+                y,
+                mode,
+                index,
+                hist,
+                release_step,
+                par,
+                theta,
+                theta0,
+                x,
+                target,
+                adapting,
+                ok,
+                error,
+                u_cmd,
+                u_app,
+                law,
+            )
+            _accumulate(
+                k0,
+                k1,
+                i,
+                status,
+                y,
+                u_cmd,
+                u_app,
+                q0,
+                final_start,
+                settle_start,
+                settle_thr2,
+                ring,
+                acc,
+                last_violation,
+                ring_slot,
+            )
+            if record:
+                _record(
+                    k0,
+                    k1,
+                    i,
+                    status,
+                    rec_f,
+                    rec_theta,
+                    rec_i,
+                    y,
+                    u_cmd,
+                    u_app,
+                    beta,
+                    error,
+                    p,
+                    law,
+                    cur_r,
+                    cur_rel,
+                    mode,
+                    adapting,
+                )
+            _reduced_advance(k0, k1, status, u_app, noise, i + 1 - d0, coef, std, state)
 
 
 @njit(cache=True)
@@ -897,7 +984,7 @@ def run_full_str_chunk(
         release_signal,
         trace_limit,
     ) = ctrl
-    q0, final_start, settle_start, settle_thr2, ring, acc, last_violation = metrics
+    q0, final_start, settle_start, settle_thr2, ring, acc, last_violation, ring_slot = metrics
     rec_f, rec_theta, rec_i = rec
     n = status.size
     x = np.empty((n, 4))
@@ -912,36 +999,130 @@ def run_full_str_chunk(
     law = np.empty((n, 4))
     work = np.empty((2, 4, 4))
     pwork = np.empty(xs.shape[1])
-    for i in range(i0, i1):
-        _str_events(i, status, switch_index, release_signal, mode, release_step)
-        _full_conditions(
-            i, dt, status, speed, release_index, variation, models, cur_r, cur_rel, ratios,
-            flutter_speed, grid_a, grid_b1, grid_d1, grid_c, grid_d2, gust_rms, mat_a, vec, scal,
-        )  # fmt: skip
-        _check_lanes(i, yp, limit, steps, status, stop)
-        _str_regressor(status, yp, mode, index, hist, release_step, par, x, target, beta, adapting)
-        rls_update(theta, p, x, target, beta, weight, trace_limit, adapting, error, ok, work)
-        _str_law(
-            status, stop, i, yp, mode, index, hist, release_step, par, theta, theta0, x, target,
-            adapting, ok, error, u_cmd, u_app, law,
-        )  # fmt: skip
-        _accumulate(
-            i, status, yp, u_cmd, u_app, q0, final_start, settle_start, settle_thr2, ring, acc,
-            last_violation,
-        )  # fmt: skip
-        if record:
-            _record(
-                i, status, rec_f, rec_theta, rec_i, yp, u_cmd, u_app, beta, error, p, law, cur_r,
-                cur_rel, mode, adapting,
-            )  # fmt: skip
-        _full_advance(
-            status, u_app, noise, i + 1 - d0, mat_a, vec, scal, w_std, xs, gust, yp, pwork
-        )
+    for k0 in range(0, n, LANE_BLOCK):
+        k1 = min(n, k0 + LANE_BLOCK)
+        for i in range(i0, i1):
+            _str_events(k0, k1, i, status, switch_index, release_signal, mode, release_step)
+            _full_conditions(
+                k0,
+                k1,
+                i,
+                dt,
+                status,
+                speed,
+                release_index,
+                variation,
+                models,
+                cur_r,
+                cur_rel,
+                ratios,
+                flutter_speed,
+                grid_a,
+                grid_b1,
+                grid_d1,
+                grid_c,
+                grid_d2,
+                gust_rms,
+                mat_a,
+                vec,
+                scal,
+            )
+            _check_lanes(k0, k1, i, yp, limit, steps, status, stop)
+            _str_regressor(
+                k0, k1, status, yp, mode, index, hist, release_step, par, x, target, beta, adapting
+            )
+            rls_update(
+                k0, k1, theta, p, x, target, beta, weight, trace_limit, adapting, error, ok, work
+            )
+            _str_law(
+                k0,
+                k1,
+                status,
+                stop,
+                i,
+                yp,
+                mode,
+                index,
+                hist,
+                release_step,
+                par,
+                theta,
+                theta0,
+                x,
+                target,
+                adapting,
+                ok,
+                error,
+                u_cmd,
+                u_app,
+                law,
+            )
+            _accumulate(
+                k0,
+                k1,
+                i,
+                status,
+                yp,
+                u_cmd,
+                u_app,
+                q0,
+                final_start,
+                settle_start,
+                settle_thr2,
+                ring,
+                acc,
+                last_violation,
+                ring_slot,
+            )
+            if record:
+                _record(
+                    k0,
+                    k1,
+                    i,
+                    status,
+                    rec_f,
+                    rec_theta,
+                    rec_i,
+                    yp,
+                    u_cmd,
+                    u_app,
+                    beta,
+                    error,
+                    p,
+                    law,
+                    cur_r,
+                    cur_rel,
+                    mode,
+                    adapting,
+                )
+            _full_advance(
+                k0,
+                k1,
+                status,
+                u_app,
+                noise,
+                i + 1 - d0,
+                mat_a,
+                vec,
+                scal,
+                w_std,
+                xs,
+                gust,
+                yp,
+                pwork,
+            )
 
 
 @njit(cache=True)
 def _indirect_step_all(
-    i: int, status: np.ndarray, stop: np.ndarray, y: np.ndarray, ctrl: tuple, scratch: tuple
+    k0: int,
+    k1: int,
+    i: int,
+    status: np.ndarray,
+    stop: np.ndarray,
+    y: np.ndarray,
+    ctrl: tuple,
+    scratch: tuple,
 ) -> None:
     (
         mode,
@@ -961,17 +1142,44 @@ def _indirect_step_all(
     ) = ctrl
     (x, target, weight, adapting, ok, error, rls_error, u_cmd, u_app, law, work) = scratch
     _indirect_stage(
-        i, status, stop, y, mode, index, hist, psi_hist, c_filter, theta, p, par, fixed_law,
-        design_law, kept, x, target, beta_nom, weight, trace_limit, adapting, ok, error,
-        rls_error, u_cmd, u_app, law, work,
-    )  # fmt: skip
+        k0,
+        k1,
+        i,
+        status,
+        stop,
+        y,
+        mode,
+        index,
+        hist,
+        psi_hist,
+        c_filter,
+        theta,
+        p,
+        par,
+        fixed_law,
+        design_law,
+        kept,
+        x,
+        target,
+        beta_nom,
+        weight,
+        trace_limit,
+        adapting,
+        ok,
+        error,
+        rls_error,
+        u_cmd,
+        u_app,
+        law,
+        work,
+    )
 
 
 @njit(cache=True)
 def _indirect_events(
-    i: int, status: np.ndarray, switch_index: np.ndarray, mode: np.ndarray
+    k0: int, k1: int, i: int, status: np.ndarray, switch_index: np.ndarray, mode: np.ndarray
 ) -> None:
-    for k in range(status.size):
+    for k in range(k0, k1):
         if status[k] == RUNNING and switch_index[k] == i:
             mode[k] = MODE_ADAPTIVE
 
@@ -1010,32 +1218,69 @@ def run_reduced_indirect_chunk(
     """Samples ``i0 <= i < i1`` of reduced-order lanes with the indirect adaptive GMV."""
     status, stop, steps, limit, speed, release_index = lanes
     variation, cur_r, cur_rel, coef, std, state = plant
-    q0, final_start, settle_start, settle_thr2, ring, acc, last_violation = metrics
+    q0, final_start, settle_start, settle_thr2, ring, acc, last_violation, ring_slot = metrics
     rec_f, rec_theta, rec_i = rec
     mode, p, switch_index, beta_nom = ctrl[0], ctrl[6], ctrl[11], ctrl[12]
     n = status.size
     scratch = _indirect_scratch(n)
     adapting, error, u_cmd, u_app, law = (
-        scratch[3], scratch[5], scratch[7], scratch[8], scratch[9]
-    )  # fmt: skip
+        scratch[3],
+        scratch[5],
+        scratch[7],
+        scratch[8],
+        scratch[9],
+    )
     y = np.empty(n)
-    for i in range(i0, i1):
-        for k in range(n):
-            y[k] = state[k, 0]
-        _indirect_events(i, status, switch_index, mode)
-        _reduced_conditions(i, dt, status, speed, release_index, variation, cur_r, cur_rel, coef)
-        _check_lanes(i, y, limit, steps, status, stop)
-        _indirect_step_all(i, status, stop, y, ctrl, scratch)
-        _accumulate(
-            i, status, y, u_cmd, u_app, q0, final_start, settle_start, settle_thr2, ring, acc,
-            last_violation,
-        )  # fmt: skip
-        if record:
-            _record(
-                i, status, rec_f, rec_theta, rec_i, y, u_cmd, u_app, beta_nom, error, p, law,
-                cur_r, cur_rel, mode, adapting,
-            )  # fmt: skip
-        _reduced_advance(status, u_app, noise, i + 1 - d0, coef, std, state)
+    for k0 in range(0, n, LANE_BLOCK):
+        k1 = min(n, k0 + LANE_BLOCK)
+        for i in range(i0, i1):
+            for k in range(k0, k1):
+                y[k] = state[k, 0]
+            _indirect_events(k0, k1, i, status, switch_index, mode)
+            _reduced_conditions(
+                k0, k1, i, dt, status, speed, release_index, variation, cur_r, cur_rel, coef
+            )
+            _check_lanes(k0, k1, i, y, limit, steps, status, stop)
+            _indirect_step_all(k0, k1, i, status, stop, y, ctrl, scratch)
+            _accumulate(
+                k0,
+                k1,
+                i,
+                status,
+                y,
+                u_cmd,
+                u_app,
+                q0,
+                final_start,
+                settle_start,
+                settle_thr2,
+                ring,
+                acc,
+                last_violation,
+                ring_slot,
+            )
+            if record:
+                _record(
+                    k0,
+                    k1,
+                    i,
+                    status,
+                    rec_f,
+                    rec_theta,
+                    rec_i,
+                    y,
+                    u_cmd,
+                    u_app,
+                    beta_nom,
+                    error,
+                    p,
+                    law,
+                    cur_r,
+                    cur_rel,
+                    mode,
+                    adapting,
+                )
+            _reduced_advance(k0, k1, status, u_app, noise, i + 1 - d0, coef, std, state)
 
 
 @njit(cache=True)
@@ -1057,32 +1302,100 @@ def run_full_indirect_chunk(
     status, stop, steps, limit, speed, release_index = lanes
     variation, models, cur_r, cur_rel, gust_rms, w_std, mat_a, vec, scal, xs, gust, yp = plant
     ratios, flutter_speed, grid_a, grid_b1, grid_d1, grid_c, grid_d2 = grids
-    q0, final_start, settle_start, settle_thr2, ring, acc, last_violation = metrics
+    q0, final_start, settle_start, settle_thr2, ring, acc, last_violation, ring_slot = metrics
     rec_f, rec_theta, rec_i = rec
     mode, p, switch_index, beta_nom = ctrl[0], ctrl[6], ctrl[11], ctrl[12]
     n = status.size
     scratch = _indirect_scratch(n)
     adapting, error, u_cmd, u_app, law = (
-        scratch[3], scratch[5], scratch[7], scratch[8], scratch[9]
-    )  # fmt: skip
+        scratch[3],
+        scratch[5],
+        scratch[7],
+        scratch[8],
+        scratch[9],
+    )
     pwork = np.empty(xs.shape[1])
-    for i in range(i0, i1):
-        _indirect_events(i, status, switch_index, mode)
-        _full_conditions(
-            i, dt, status, speed, release_index, variation, models, cur_r, cur_rel, ratios,
-            flutter_speed, grid_a, grid_b1, grid_d1, grid_c, grid_d2, gust_rms, mat_a, vec, scal,
-        )  # fmt: skip
-        _check_lanes(i, yp, limit, steps, status, stop)
-        _indirect_step_all(i, status, stop, yp, ctrl, scratch)
-        _accumulate(
-            i, status, yp, u_cmd, u_app, q0, final_start, settle_start, settle_thr2, ring, acc,
-            last_violation,
-        )  # fmt: skip
-        if record:
-            _record(
-                i, status, rec_f, rec_theta, rec_i, yp, u_cmd, u_app, beta_nom, error, p, law,
-                cur_r, cur_rel, mode, adapting,
-            )  # fmt: skip
-        _full_advance(
-            status, u_app, noise, i + 1 - d0, mat_a, vec, scal, w_std, xs, gust, yp, pwork
-        )
+    for k0 in range(0, n, LANE_BLOCK):
+        k1 = min(n, k0 + LANE_BLOCK)
+        for i in range(i0, i1):
+            _indirect_events(k0, k1, i, status, switch_index, mode)
+            _full_conditions(
+                k0,
+                k1,
+                i,
+                dt,
+                status,
+                speed,
+                release_index,
+                variation,
+                models,
+                cur_r,
+                cur_rel,
+                ratios,
+                flutter_speed,
+                grid_a,
+                grid_b1,
+                grid_d1,
+                grid_c,
+                grid_d2,
+                gust_rms,
+                mat_a,
+                vec,
+                scal,
+            )
+            _check_lanes(k0, k1, i, yp, limit, steps, status, stop)
+            _indirect_step_all(k0, k1, i, status, stop, yp, ctrl, scratch)
+            _accumulate(
+                k0,
+                k1,
+                i,
+                status,
+                yp,
+                u_cmd,
+                u_app,
+                q0,
+                final_start,
+                settle_start,
+                settle_thr2,
+                ring,
+                acc,
+                last_violation,
+                ring_slot,
+            )
+            if record:
+                _record(
+                    k0,
+                    k1,
+                    i,
+                    status,
+                    rec_f,
+                    rec_theta,
+                    rec_i,
+                    yp,
+                    u_cmd,
+                    u_app,
+                    beta_nom,
+                    error,
+                    p,
+                    law,
+                    cur_r,
+                    cur_rel,
+                    mode,
+                    adapting,
+                )
+            _full_advance(
+                k0,
+                k1,
+                status,
+                u_app,
+                noise,
+                i + 1 - d0,
+                mat_a,
+                vec,
+                scal,
+                w_std,
+                xs,
+                gust,
+                yp,
+                pwork,
+            )

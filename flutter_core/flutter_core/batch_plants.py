@@ -12,6 +12,7 @@ stream does not depend on the block shape, so :class:`NoiseStreams` fills blocks
 
 from __future__ import annotations
 
+import functools
 import math
 from collections.abc import Sequence
 from typing import NamedTuple
@@ -22,9 +23,9 @@ from numpy.typing import NDArray
 
 from .batch_kernels import RUNNING, full_order_matrices
 from .batch_spec import LaneSpec
-from .flight import ParameterVariation, reduced_model_at
+from .flight import FlightCondition, ParameterVariation, reduced_model_at
 from .full_order import GUST_RMS_PER_UNIT_INTENSITY, full_order_model, released_model
-from .models import discrete_intensities
+from .models import NoiseIntensities, discrete_intensities
 
 __all__ = [
     "FullOrderLanes",
@@ -108,37 +109,58 @@ def _variation3(variation: float | ParameterVariation) -> tuple[float, float, fl
     return (v, v, v)
 
 
-def reduced_lanes(specs: Sequence[LaneSpec], first_draw: Array) -> ReducedLanes:
+@functools.cache
+def _reduced_coefficients(
+    cond: FlightCondition, variation: float | ParameterVariation, dt: float
+) -> tuple[float, float, float, float]:
+    m = reduced_model_at(cond, variation=variation, dt=dt)
+    return (m.a1, m.a2, m.b0, m.b1)
+
+
+@functools.cache
+def _noise_std(noise: NoiseIntensities, dt: float) -> tuple[float, float]:
+    v_var, w_var = discrete_intensities(noise, dt)
+    return (math.sqrt(v_var), math.sqrt(w_var))
+
+
+def reduced_lanes(
+    specs: Sequence[LaneSpec], first_draw: Array, cls: NDArray[np.int64] | None = None
+) -> ReducedLanes:
     """Initial state of :class:`~flutter_core.plant.ReducedOrderPlant` lanes.
 
     Parameters
     ----------
     specs : sequence of LaneSpec
-        Reduced-order lanes.
+        Reduced-order lanes, or one representative per class of lanes that differ only
+        in their seed (then ``cls`` maps each lane to its class).
     first_draw : ndarray, shape (N, 2)
         Draw 0 of every lane (the constructor's ``v0, w0``).
+    cls : ndarray of int, shape (N,), optional
+        Class of each lane (default: lane ``k`` is ``specs[k]``).
     """
-    n = len(specs)
-    coef = np.empty((n, 4))
-    std = np.empty((n, 2))
-    cur_r = np.empty(n)
-    cur_rel = np.zeros(n, dtype=bool)
+    m = len(specs)
+    coef = np.empty((m, 4))
+    std = np.empty((m, 2))
+    cur_r = np.empty(m)
+    cur_rel = np.zeros(m, dtype=bool)
     for k, s in enumerate(specs):
         cond = s.condition_at(0)
-        m = reduced_model_at(cond, variation=s.variation, dt=s.dt)
-        coef[k] = (m.a1, m.a2, m.b0, m.b1)
-        v_var, w_var = discrete_intensities(s.noise, s.dt)
-        std[k] = (math.sqrt(v_var), math.sqrt(w_var))
+        coef[k] = _reduced_coefficients(cond, s.variation, s.dt)
+        std[k] = _noise_std(s.noise, s.dt)
         cur_r[k] = cond.speed_ratio
         cur_rel[k] = s.release_index == 0
+    variation = np.array([_variation3(s.variation) for s in specs], dtype=float).reshape(m, 3)
+    sel = np.arange(m) if cls is None else cls
+    std = std[sel]
+    n = sel.size
     v0 = first_draw[:, 0] * std[:, 0]
     w0 = first_draw[:, 1] * std[:, 1]
     state = np.column_stack((w0, np.zeros(n), np.zeros(n), v0))
     return ReducedLanes(
-        variation=np.array([_variation3(s.variation) for s in specs], dtype=float).reshape(n, 3),
-        cur_r=cur_r,
-        cur_rel=cur_rel,
-        coef=coef,
+        variation=variation[sel],
+        cur_r=cur_r[sel],
+        cur_rel=cur_rel[sel],
+        coef=coef[sel],
         std=std,
         state=np.ascontiguousarray(state),
     )
@@ -151,12 +173,15 @@ class FullOrderLanes(NamedTuple):
     grids: tuple[np.ndarray, ...]
 
 
-def full_order_lanes(specs: Sequence[LaneSpec], first_draw: Array) -> FullOrderLanes:
+def full_order_lanes(
+    specs: Sequence[LaneSpec], first_draw: Array, cls: NDArray[np.int64] | None = None
+) -> FullOrderLanes:
     """Initial state of :class:`~flutter_core.full_order.FullOrderPlant` lanes.
 
     The grids of every model the lanes use (carried configurations, and configuration 2's
     released model) are stacked: ``grid_a[m, j]`` is the ``A`` of model ``m`` at grid speed
     ``j``; ``models[k] = (carried, released)`` indexes them (``-1``: no release model).
+    ``specs`` and ``cls`` as for :func:`reduced_lanes`.
     """
     n = len(specs)
     keys: list[tuple[int, bool]] = []
@@ -218,15 +243,13 @@ def full_order_lanes(specs: Sequence[LaneSpec], first_draw: Array) -> FullOrderL
         )
         cur_r[k] = cond.speed_ratio
         cur_rel[k] = rel
-    x = np.zeros((n, nx))
+    sel = np.arange(n) if cls is None else cls
+    variation, models, cur_r, cur_rel = variation[sel], models[sel], cur_r[sel], cur_rel[sel]
+    gust_rms, w_std, mat_a, vec, scal = gust_rms[sel], w_std[sel], mat_a[sel], vec[sel], scal[sel]
+    x = np.zeros((sel.size, nx))
     gust = gust_rms * first_draw[:, 0]
-    # y_0 = C x_0 + D2 g_0 + w_0 with x_0 = 0 (FullOrderPlant._measure).
-    y = np.array(
-        [
-            float(vec[k, 2] @ x[k] + scal[k, 0] * gust[k] + w_std[k] * first_draw[k, 1])
-            for k in range(n)
-        ]
-    )
+    # y_0 = C x_0 + D2 g_0 + w_0 with x_0 = 0, so C x_0 = 0 (FullOrderPlant._measure).
+    y = 0.0 + scal[:, 0] * gust + w_std * first_draw[:, 1]
     plant = (variation, models, cur_r, cur_rel, gust_rms, w_std, mat_a, vec, scal, x, gust, y)
     grids = (ratios, flutter_speed, grid_a, grid_b1, grid_d1, grid_c, grid_d2)
     return FullOrderLanes(plant, grids)

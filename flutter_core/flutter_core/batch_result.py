@@ -48,6 +48,7 @@ if TYPE_CHECKING:
     from numpy.typing import NDArray
 
     from .batch_spec import LaneSpec
+    from .selftuner import StrConfig
     from .simulation import ClosedLoopResult
 
 __all__ = [
@@ -187,13 +188,32 @@ def lane_reference(spec: LaneSpec) -> LaneReference:
     """``J*`` and ``rms y*`` of a lane at its final condition (module docstring)."""
     from .batch_spec import PlantKind  # noqa: PLC0415 - circular at import time
 
-    cfg = spec.str_config()
-    cond = spec.final_condition
-    if spec.plant is PlantKind.REDUCED:
-        model = reduced_model_at(cond, variation=spec.variation, dt=spec.dt)
+    return _lane_reference(
+        spec.plant is PlantKind.REDUCED,
+        spec.configuration,
+        spec.final_condition,
+        spec.variation,
+        spec.noise,
+        spec.str_config(),
+        spec.dt,
+    )
+
+
+@functools.cache
+def _lane_reference(  # noqa: PLR0917 - positional: the arguments are functools.cache's key
+    reduced: bool,
+    configuration: int,
+    cond: FlightCondition,
+    variation: float | ParameterVariation,
+    noise: NoiseIntensities,
+    cfg: StrConfig,
+    dt: float,
+) -> LaneReference:
+    if reduced:
+        model = reduced_model_at(cond, variation=variation, dt=dt)
     else:
-        model = _full_order_fit(spec.configuration, cond, _float_variation(spec.variation))
-    xi, rms = _reference(model, spec.noise, cfg.lambda_prime, cfg.b0_value)
+        model = _full_order_fit(configuration, cond, _float_variation(variation))
+    xi, rms = _reference(model, noise, cfg.lambda_prime, cfg.b0_value)
     return LaneReference(xi, rms, cfg.q0_bar, model)
 
 
