@@ -1,0 +1,275 @@
+"""Tests of :mod:`flutter_core.batch`: every lane reproduces the scalar core's run of its spec.
+
+The reference is :func:`~flutter_core.batch_scalar.run_lane_scalar` (the scalar plant and
+controller classes in the loop of ``simulate_closed_loop``), itself checked against
+:func:`~flutter_core.simulation.run_scenario`. Trajectories are compared over whole runs
+with the normwise relative difference ``max_t |batch - scalar| / max_t |scalar|``; the
+tolerance and the measured values are in ``docs/batch-simulator.md``.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from flutter_core.batch import simulate_batch
+from flutter_core.batch_kernels import LANE_BLOCK
+from flutter_core.batch_result import LaneStatus, LaneTrace, trace_metrics
+from flutter_core.batch_scalar import run_lane_scalar
+from flutter_core.batch_spec import LaneSpec, SpeedProfile
+from flutter_core.errors import ConfigurationError
+from flutter_core.flight import ParameterVariation
+from flutter_core.selftuner import ControllerMode, P0Choice
+from flutter_core.simulation import PaperCase, run_scenario
+
+#: Normwise relative difference allowed between a batch lane and its scalar run over a whole
+#: run (round-off of the BLAS products in the scalar classes, grown by the loop; measured:
+#: at most 8e-11 on the reduced plant and 2e-8 on the full-order plant over 60 s, see
+#: docs/batch-simulator.md).
+TOLERANCE = 1e-6
+#: A lane that diverges amplifies round-off with the flutter mode up to the 10 g limit.
+DIVERGING_TOLERANCE = 1e-4
+
+RAMP = SpeedProfile.ramp()
+LANES: dict[str, LaneSpec] = {
+    "case 1 constant 1.3 Vf, adaptive": LaneSpec(seed=1),
+    "case 2 ramp, switch at Vf": LaneSpec(speed=RAMP, seed=2),
+    "case 3 release with beta schedule": LaneSpec(
+        speed=SpeedProfile.constant(0.95), release_time=10.0, seed=3
+    ),
+    "release not signalled": LaneSpec(
+        speed=SpeedProfile.constant(0.95), release_time=10.0, signal_release=False, seed=3
+    ),
+    "ramp + release, fixed gain": LaneSpec(
+        controller="fixed_gain", speed=RAMP, release_time=30.0, seed=4
+    ),
+    "open loop (diverges)": LaneSpec(controller="open_loop", seed=5),
+    "P0 appendix, -30 %": LaneSpec(speed=RAMP, p0_choice=P0Choice.APPENDIX, variation=-0.3, seed=6),
+    "P0 diagonal, b0_bar 0.3, no trace bound": LaneSpec(
+        p0_choice=P0Choice.DIAGONAL, b0_bar=0.3, trace_limit=None, seed=7
+    ),
+    "saturating, gain -90 % (diverges)": LaneSpec(
+        variation=ParameterVariation(0.0, 0.0, -0.9), seed=8
+    ),
+    "saturating, gain -60 %": LaneSpec(variation=ParameterVariation(0.0, 0.0, -0.6), seed=9),
+    "small trace bound, beta 0.98": LaneSpec(speed=RAMP, trace_limit=1e5, beta=0.98, seed=10),
+    "indirect, ramp": LaneSpec(controller="indirect", speed=RAMP, seed=11),
+    "full order 1, ramp, STR": LaneSpec(plant="full_order", configuration=1, speed=RAMP, seed=12),
+    "full order 2, release 2 -> 3, STR": LaneSpec(
+        plant="full_order",
+        configuration=2,
+        speed=SpeedProfile.constant(1.0),
+        release_time=10.0,
+        seed=13,
+    ),
+    "full order 3, 1.3 Vf, STR": LaneSpec(plant="full_order", configuration=3, seed=14),
+    "full order 1, open loop (diverges)": LaneSpec(
+        plant="full_order", controller="open_loop", seed=15
+    ),
+    "full order 2, fixed gain, -5 % Vf": LaneSpec(
+        plant="full_order",
+        configuration=2,
+        controller="fixed_gain",
+        speed=RAMP,
+        variation=-0.05,
+        seed=16,
+    ),
+    "full order 1, indirect": LaneSpec(
+        plant="full_order", controller="indirect", speed=RAMP, seed=17
+    ),
+}
+NAMES = list(LANES)
+#: Lanes whose every operation is the scalar one (no BLAS product in the scalar step).
+EXACT = {"open loop (diverges)", "ramp + release, fixed gain"}
+#: The indirect controller on the full-order plant refuses most redesigns (degenerate
+#: estimates): which law is kept is a threshold decision, and round-off flips it. Its
+#: trajectory agrees to TOLERANCE for the first 10 s (measured: 1e-14 up to 12 s), then
+#: decorrelates (1e-3 from about 21 s); its results agree only statistically.
+CHAOTIC = {"full order 1, indirect"}
+CHAOTIC_AGREEMENT = 1000  # samples
+
+
+def relative_difference(batch: np.ndarray, scalar: np.ndarray) -> float:
+    """``max |batch - scalar| / max |scalar|`` over the finite samples (0 if both are 0)."""
+    ok = np.isfinite(scalar)
+    if not np.array_equal(ok, np.isfinite(batch)):
+        return math.inf
+    scale = float(np.max(np.abs(scalar[ok]))) if np.any(ok) else 0.0
+    diff = float(np.max(np.abs(batch[ok] - scalar[ok]))) if np.any(ok) else 0.0
+    return diff / scale if scale > 0.0 else diff
+
+
+@pytest.fixture(scope="module")
+def batch_traces() -> tuple[dict[str, LaneTrace], dict[str, LaneTrace], object]:
+    result = simulate_batch([LANES[n] for n in NAMES], record=True)
+    assert result.traces is not None
+    batch = dict(zip(NAMES, result.traces, strict=True))
+    scalar = {n: run_lane_scalar(LANES[n]) for n in NAMES}
+    return batch, scalar, result
+
+
+def test_scalar_reference_is_run_scenario() -> None:
+    """run_lane_scalar of the paper's cases is run_scenario's run, sample for sample."""
+    cases = {
+        PaperCase.CONSTANT: LaneSpec(seed=4, duration=20.0),
+        PaperCase.RAMP: LaneSpec(speed=RAMP, seed=4, duration=20.0),
+        PaperCase.STORES_RELEASE: LaneSpec(
+            speed=SpeedProfile.constant(0.95), release_time=10.0, seed=4, duration=20.0
+        ),
+    }
+    for case, spec in cases.items():
+        ref = run_scenario(case, seed=4, duration=20.0)
+        mine = run_lane_scalar(spec).result
+        for field in ("y", "u_applied", "theta", "beta", "mode", "adapting", "stores_released"):
+            np.testing.assert_array_equal(getattr(mine, field), getattr(ref, field), err_msg=field)
+
+
+@pytest.mark.parametrize("name", NAMES)
+def test_lane_reproduces_scalar_run(name: str, batch_traces: tuple) -> None:
+    batch, scalar, _ = batch_traces
+    b, s = batch[name], scalar[name]
+    assert b.status == s.status
+    br, sr = b.result, s.result
+    if name in CHAOTIC:
+        assert b.status is LaneStatus.COMPLETED
+        assert relative_difference(br.y[:CHAOTIC_AGREEMENT], sr.y[:CHAOTIC_AGREEMENT]) <= TOLERANCE
+        return
+    assert b.stop_index == s.stop_index
+    for field in ("mode", "adapting", "stores_released", "saturated"):
+        np.testing.assert_array_equal(getattr(br, field), getattr(sr, field), err_msg=field)
+    tol = 0.0 if name in EXACT else TOLERANCE
+    if s.status is not LaneStatus.COMPLETED and name not in EXACT:
+        tol = DIVERGING_TOLERANCE
+    n = CHAOTIC_AGREEMENT if name in CHAOTIC else sr.y.size
+    for field in ("y", "u_commanded", "u_applied", "theta", "prediction_error", "beta"):
+        diff = relative_difference(getattr(br, field)[:n], getattr(sr, field)[:n])
+        # (the prediction error of a non-adapting step is a BLAS dot product in the STR)
+        limit = max(tol, TOLERANCE) if field == "prediction_error" else tol
+        assert diff <= limit, f"{name}: {field} differs by {diff:.2e} (tolerance {limit:g})"
+    np.testing.assert_array_equal(br.speed_ratio, sr.speed_ratio)
+
+
+def test_stable_adaptive_lanes_meet_the_stated_tolerance(batch_traces: tuple) -> None:
+    """Every lane that ran its 60 s agrees to TOLERANCE in y, u and theta (whole run)."""
+    batch, scalar, _ = batch_traces
+    worst = 0.0
+    for name in NAMES:
+        if scalar[name].status is LaneStatus.COMPLETED and name not in CHAOTIC:
+            for field in ("y", "u_applied", "theta"):
+                d = relative_difference(
+                    getattr(batch[name].result, field), getattr(scalar[name].result, field)
+                )
+                worst = max(worst, d)
+    assert 0.0 < worst <= TOLERANCE
+
+
+def test_protocol_events_happen_at_their_samples(batch_traces: tuple) -> None:
+    batch, _, _ = batch_traces
+    ramp = batch["case 2 ramp, switch at Vf"].result
+    switch = round(5.0 / ramp.dt)
+    assert set(ramp.mode[:switch]) == {ControllerMode.FIXED_GAIN.value}
+    assert set(ramp.mode[switch:]) == {ControllerMode.ADAPTIVE.value}
+    # Fixed gain applies theta~_0; adaptation moves the estimate once it starts.
+    assert np.all(ramp.theta[:switch] == ramp.theta[0])
+    assert np.max(np.abs(ramp.theta[-1] - ramp.theta[0])) > 1e-3
+    rel = batch["case 3 release with beta schedule"].result
+    i = round(10.0 / rel.dt)
+    assert not rel.stores_released[i - 1] and rel.stores_released[i]
+    assert rel.beta[i - 1] == 0.985 and rel.beta[i] == 0.5
+    quiet = batch["release not signalled"].result
+    assert quiet.stores_released[i] and np.all(quiet.beta == 0.985)
+
+
+def test_diverging_lanes_do_not_change_the_others() -> None:
+    """Stable lanes give identical results alone and in a batch with diverging lanes."""
+    stable = [LaneSpec(speed=RAMP, seed=s, duration=20.0) for s in range(6)]
+    diverging = [
+        LaneSpec(controller="open_loop", seed=100 + s, duration=20.0) for s in range(LANE_BLOCK)
+    ]
+    # Interleaved, and spread over more than one lane block.
+    mixed = [x for pair in zip(diverging[:6], stable, strict=True) for x in pair]
+    mixed += diverging[6:]
+    alone = simulate_batch(stable, record=True)
+    together = simulate_batch(mixed, record=True)
+    idx = [mixed.index(s) for s in stable]
+    assert np.all(together.status[[mixed.index(d) for d in diverging]] == LaneStatus.DIVERGED)
+    assert np.all(alone.stable)
+    for name in ("rms_y", "rms_u", "cost", "saturated_percent", "max_abs_u", "settling_time"):
+        np.testing.assert_array_equal(getattr(together, name)[idx], getattr(alone, name))
+    assert together.traces is not None and alone.traces is not None
+    for k, j in enumerate(idx):
+        np.testing.assert_array_equal(together.traces[j].result.y, alone.traces[k].result.y)
+        np.testing.assert_array_equal(together.traces[j].result.theta, alone.traces[k].result.theta)
+
+
+@pytest.mark.parametrize("name", NAMES)
+def test_per_lane_results_match_the_scalar_trace(name: str, batch_traces: tuple) -> None:
+    """The batch's running sums equal the numpy metrics of the scalar trajectory."""
+    _, scalar, result = batch_traces
+    k = NAMES.index(name)
+    got = result.lane(k)
+    want = trace_metrics(LANES[name], scalar[name])
+    assert got.status == want.status and got.stop_index == want.stop_index
+    if name in CHAOTIC:
+        assert got.rms_y == pytest.approx(want.rms_y, rel=0.25)
+        return
+    for field in want._fields[2:]:
+        a, b = getattr(got, field), getattr(want, field)
+        if isinstance(b, float) and math.isnan(b):
+            assert math.isnan(a), field
+        else:
+            assert a == pytest.approx(b, rel=1e-6, abs=1e-12), field
+
+
+def test_metrics_follow_the_closed_loop_result_definitions(batch_traces: tuple) -> None:
+    """rms, cost, saturation and max |u| of a completed lane as ClosedLoopResult computes them."""
+    batch, _, result = batch_traces
+    for name in ("case 1 constant 1.3 Vf, adaptive", "saturating, gain -60 %"):
+        k = NAMES.index(name)
+        res = batch[name].result
+        end = res.t.size * res.dt
+        assert result.rms_y[k] == pytest.approx(res.rms_y(), rel=1e-9)
+        assert result.rms_u[k] == pytest.approx(res.rms_u(), rel=1e-9)
+        assert result.cost[k] == pytest.approx(res.cost(end - 10.0), rel=1e-9)
+        assert result.max_abs_u[k] == res.max_abs_u()
+        assert result.saturated_percent[k] == pytest.approx(100.0 * res.saturation_fraction())
+    k = NAMES.index("saturating, gain -60 %")
+    assert result.saturated_percent[k] > 0.5 and result.max_abs_u[k] == 0.1
+    k = NAMES.index("case 1 constant 1.3 Vf, adaptive")
+    # docs/core-results.md: ~1.06-1.08 in the mean; one seed over 10 s is within +/-10 %
+    assert 0.9 < result.cost_ratio[k] < 1.3
+    assert 0.0 <= result.settling_time[k] < 10.0
+
+
+def test_divergence_is_flagged_with_its_sample(batch_traces: tuple) -> None:
+    _, scalar, result = batch_traces
+    for name in ("open loop (diverges)", "full order 1, open loop (diverges)"):
+        k = NAMES.index(name)
+        stop = scalar[name].stop_index
+        assert result.status[k] == LaneStatus.DIVERGED and not result.stable[k]
+        assert result.divergence_time[k] == stop * 0.01
+        assert abs(scalar[name].result.y[stop - 1]) <= 10.0
+        assert math.isinf(result.rms_y[k]) and math.isnan(result.settling_time[k])
+
+
+def test_batch_rejections() -> None:
+    with pytest.raises(ConfigurationError):
+        simulate_batch([])
+    with pytest.raises(ConfigurationError):
+        simulate_batch([LaneSpec(duration=1.0), LaneSpec(duration=1.0, dt=0.02)])
+    with pytest.raises(ConfigurationError):
+        simulate_batch([LaneSpec(duration=1.0)], chunk=1)
+
+
+def test_lanes_of_different_lengths_and_chunk_sizes() -> None:
+    specs = [LaneSpec(speed=RAMP, seed=3, duration=d) for d in (0.5, 3.0, 7.3)]
+    a = simulate_batch(specs, record=True, chunk=7)
+    b = simulate_batch(specs, record=True)
+    assert list(a.stop_index) == [50, 300, 730]
+    assert a.traces is not None and b.traces is not None
+    for ta, tb in zip(a.traces, b.traces, strict=True):
+        np.testing.assert_array_equal(ta.result.y, tb.result.y)
+    scalar = run_lane_scalar(specs[2]).result
+    assert relative_difference(a.traces[2].result.y, scalar.y) <= TOLERANCE
