@@ -69,6 +69,26 @@ from .simulation import (
     simulate_closed_loop,
 )
 
+# The batch simulator needs numba; it is imported on first use so that the nodes, which use
+# only the scalar core, do not load it.
+_BATCH_EXPORTS = {
+    "BatchResult": "batch_result",
+    "LaneSpec": "batch_spec",
+    "LaneStatus": "batch_result",
+    "SpeedProfile": "batch_spec",
+    "run_lane_scalar": "batch_scalar",
+    "simulate_batch": "batch",
+}
+
+
+def __getattr__(name: str) -> object:
+    if name in _BATCH_EXPORTS:
+        import importlib  # noqa: PLC0415
+
+        return getattr(importlib.import_module(f".{_BATCH_EXPORTS[name]}", __name__), name)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+
+
 __all__ = [
     "DEFAULT_LAMBDA_PRIME",
     "DEFAULT_NOISE",
@@ -76,6 +96,7 @@ __all__ = [
     "NOMINAL_DESIGN_MODEL",
     "REFERENCE_SPEED_RATIO",
     "ArmaxModel",
+    "BatchResult",
     "ClosedLoopResult",
     "ClosedLoopStatistics",
     "ConfigurationError",
@@ -87,6 +108,8 @@ __all__ = [
     "FlutterCoreError",
     "GmvDesign",
     "InnovationModel",
+    "LaneSpec",
+    "LaneStatus",
     "ModalParameters",
     "MonteCarloEstimate",
     "NoiseIntensities",
@@ -101,6 +124,7 @@ __all__ = [
     "ScheduledEvent",
     "SelfTuningRegulator",
     "SpectralFactor",
+    "SpeedProfile",
     "StateSpace",
     "StoresConfiguration",
     "StrConfig",
@@ -120,9 +144,11 @@ __all__ = [
     "ramp_speed_ratio",
     "reduced_model_at",
     "rls_operation_count",
+    "run_lane_scalar",
     "run_scenario",
     "scenario",
     "self_tuned_theta",
+    "simulate_batch",
     "simulate_closed_loop",
     "spectral_factor",
 ]
