@@ -11,9 +11,11 @@ The scalar core is :func:`flutter_core.batch_scalar.run_lane_scalar` (``ReducedO
 batch is :func:`flutter_core.batch.simulate_batch` on ``--lanes`` lanes, its whole wall time
 (set-up, noise, loop, results), after one untimed call that compiles the kernels. The two are
 measured alternately, ``--repeats`` times, so that a change of machine load hits both; the
-ratio is reported per pair and of the medians. Usage (after ``. scripts/env.sh``)::
+ratio is reported per pair and of the medians, on the wall clock and on this process's CPU
+time (on a shared machine the CPU-time figures are the less disturbed ones).
+Usage (after ``. scripts/env.sh``)::
 
-    python benchmarks/bench_batch.py                  # ~1-2 min
+    python benchmarks/bench_batch.py                  # a few minutes
     python benchmarks/bench_batch.py --quick          # a short look
 """
 
@@ -49,16 +51,63 @@ def _specs(case: Case, lanes: int, duration: float) -> list[LaneSpec]:
     return [LaneSpec(plant=case.plant, speed=ramp, duration=duration, seed=s) for s in range(lanes)]
 
 
-def _scalar_rate(spec: LaneSpec) -> float:
-    t0 = time.perf_counter()
+def _scalar_rate(spec: LaneSpec) -> tuple[float, float]:
+    """(wall, CPU) samples/s of one scalar lane."""
+    t0, c0 = time.perf_counter(), time.process_time()
     trace = run_lane_scalar(spec)
-    return trace.stop_index / (time.perf_counter() - t0)
+    wall, cpu = time.perf_counter() - t0, time.process_time() - c0
+    return trace.stop_index / wall, trace.stop_index / cpu
 
 
-def _batch_rate(specs: list[LaneSpec]) -> float:
-    t0 = time.perf_counter()
+def _batch_rate(specs: list[LaneSpec]) -> tuple[float, float]:
+    """(wall, CPU) samples/s of the batch."""
+    t0, c0 = time.perf_counter(), time.process_time()
     result = simulate_batch(specs)
-    return result.samples / (time.perf_counter() - t0)
+    wall, cpu = time.perf_counter() - t0, time.process_time() - c0
+    return result.samples / wall, result.samples / cpu
+
+
+def numpy_str_rate(lanes: int, steps: int) -> float:
+    """samples/s of the reduced plant + adaptive STR vectorised with numpy alone.
+
+    The per-step arithmetic of the kernels as whole-array numpy operations over lanes
+    (``(N,)``, ``(N, 4)``, ``(N, 4, 4)``), without events, metrics or divergence checks: the
+    alternative to the compiled stages, timed for docs/batch-simulator.md.
+    """
+    from flutter_core.models import NOMINAL_DESIGN_MODEL  # noqa: PLC0415
+    from flutter_core.selftuner import StrConfig, initial_covariance  # noqa: PLC0415
+
+    m = NOMINAL_DESIGN_MODEL
+    cfg = StrConfig()
+    g0, b0 = cfg.g0_bar, cfg.b0_value
+    rng = np.random.default_rng(0)
+    theta = np.tile(np.array(cfg.initial_theta), (lanes, 1))
+    p = np.tile(initial_covariance(cfg), (lanes, 1, 1))
+    y, y1, u1, v1 = (np.zeros(lanes) for _ in range(4))
+    hy, hu = np.zeros((lanes, 2)), np.zeros((lanes, 3))
+    noise = rng.standard_normal((steps, 2, lanes)) * np.sqrt(5e-6)
+    t0 = time.perf_counter()
+    for i in range(steps):
+        x = np.stack((hy[:, 0], hy[:, 1], g0 * hu[:, 1], g0 * hu[:, 2]), axis=1)
+        phi = y - b0 * hu[:, 0]
+        px = np.einsum("kij,kj->ki", p, x)
+        denom = 0.985 + np.einsum("ki,ki->k", x, px)
+        err = phi - np.einsum("ki,ki->k", x, theta)
+        gain = px / denom[:, None]
+        theta += gain * err[:, None]
+        p = (p - gain[:, :, None] * px[:, None, :]) / 0.985
+        p = 0.5 * (p + p.transpose(0, 2, 1))
+        tr = np.einsum("kii->k", p)
+        p *= np.where(tr > 1e7, 1e7 / tr, 1.0)[:, None, None]
+        u = -(theta[:, 0] * y + theta[:, 1] * hy[:, 0]
+              + g0 * (theta[:, 2] * hu[:, 0] + theta[:, 3] * hu[:, 1])) / g0  # fmt: skip
+        u = np.clip(u, -0.1, 0.1)
+        hy = np.stack((y, hy[:, 0]), axis=1)
+        hu = np.stack((u, hu[:, 0], hu[:, 1]), axis=1)
+        v, w = noise[i]
+        y_next = -m.a1 * y - m.a2 * y1 + m.b0 * (u + v) + m.b1 * (u1 + v1) + w
+        y1, y, u1, v1 = y, y_next, u, v
+    return lanes * steps / (time.perf_counter() - t0)
 
 
 def _pct(values: list[float]) -> str:
@@ -72,25 +121,29 @@ def run_case(case: Case, *, lanes: int, duration: float, repeats: int) -> bool:
     t0 = time.perf_counter()
     simulate_batch(specs[:2])  # compile (or load the cached kernels) and warm the caches
     warm = time.perf_counter() - t0
-    scalar: list[float] = []
-    batch: list[float] = []
+    scalar: list[tuple[float, float]] = []
+    batch: list[tuple[float, float]] = []
     for r in range(repeats):
         scalar.append(_scalar_rate(specs[r % len(specs)]))
         batch.append(_batch_rate(specs))
-    ratios = [b / s for b, s in zip(batch, scalar, strict=True)]
-    ratio = float(np.median(batch) / np.median(scalar))
-    rate = float(np.median(batch))
     print(f"\n## {case.name}: {lanes} lanes x {duration:g} s, {repeats} repeats")
     print(f"first call (compile or cache load): {warm:.2f} s")
-    print(f"scalar core  samples/s: {_pct(scalar)}")
-    print(f"batch        samples/s: {_pct(batch)}")
-    print(f"ratio per pair:        {_pct(ratios)}")
-    ok_rate, ok_ratio = rate >= case.target_rate, ratio >= case.target_ratio
-    print(
-        f"median batch {rate:.3g} samples/s (target {case.target_rate:.0e}: "
-        f"{'met' if ok_rate else 'not met'}), median ratio {ratio:.0f} x "
-        f"(target {case.target_ratio:.0f} x: {'met' if ok_ratio else 'not met'})"
-    )
+    ok_rate = ok_ratio = False
+    for j, clock in enumerate(("wall clock", "CPU time")):
+        sc = [x[j] for x in scalar]
+        bt = [x[j] for x in batch]
+        ratios = [b / s for b, s in zip(bt, sc, strict=True)]
+        ratio = float(np.median(bt) / np.median(sc))
+        rate = float(np.median(bt))
+        print(f"[{clock}] scalar core samples/s: {_pct(sc)}")
+        print(f"[{clock}] batch       samples/s: {_pct(bt)}")
+        print(f"[{clock}] ratio per pair:        {_pct(ratios)}")
+        ok_rate, ok_ratio = rate >= case.target_rate, ratio >= case.target_ratio
+        print(
+            f"[{clock}] median batch {rate:.3g} samples/s (target {case.target_rate:.0e}: "
+            f"{'met' if ok_rate else 'not met'}), median ratio {ratio:.0f} x "
+            f"(target {case.target_ratio:.0f} x: {'met' if ok_ratio else 'not met'})"
+        )
     return ok_rate and ok_ratio
 
 
@@ -99,7 +152,7 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n", 1)[0])
     parser.add_argument("--lanes", type=int, default=4096, help="reduced-order lanes")
     parser.add_argument("--full-lanes", type=int, default=512, help="full-order lanes")
-    parser.add_argument("--duration", type=float, default=10.0, help="seconds per lane")
+    parser.add_argument("--duration", type=float, default=60.0, help="seconds per lane")
     parser.add_argument("--repeats", type=int, default=7)
     parser.add_argument("--quick", action="store_true", help="1024/128 lanes, 3 repeats")
     args = parser.parse_args(argv)
@@ -114,6 +167,9 @@ def main(argv: list[str] | None = None) -> int:
     )  # fmt: skip
     for case, lanes in cases:
         run_case(case, lanes=lanes, duration=args.duration, repeats=args.repeats)
+    rates = [numpy_str_rate(args.lanes, 500) for _ in range(3)]
+    print(f"\n## numpy-only vectorisation (reduced plant + STR step, {args.lanes} lanes)")
+    print(f"samples/s: {_pct(rates)}")
     print(f"\nload average after: {os.getloadavg()[0]:.2f}")
     return 0
 

@@ -341,6 +341,60 @@ def _check_lanes(
 
 
 # -- estimator -----------------------------------------------------------------------------
+@njit(cache=True, inline="always")
+def _rls_update4(
+    k: int,
+    theta: np.ndarray,
+    p: np.ndarray,
+    x: np.ndarray,
+    target: float,
+    b: float,
+    q: float,
+    limit: float,
+) -> tuple[float, bool]:
+    """:func:`rls_update` for one lane with ``n = 4``, written out (the STR's estimator)."""
+    p00, p01, p02, p03 = p[k, 0, 0], p[k, 0, 1], p[k, 0, 2], p[k, 0, 3]
+    p10, p11, p12, p13 = p[k, 1, 0], p[k, 1, 1], p[k, 1, 2], p[k, 1, 3]
+    p20, p21, p22, p23 = p[k, 2, 0], p[k, 2, 1], p[k, 2, 2], p[k, 2, 3]
+    p30, p31, p32, p33 = p[k, 3, 0], p[k, 3, 1], p[k, 3, 2], p[k, 3, 3]
+    x0, x1, x2, x3 = x[k, 0], x[k, 1], x[k, 2], x[k, 3]
+    t0, t1, t2, t3 = theta[k, 0], theta[k, 1], theta[k, 2], theta[k, 3]
+    px0 = p00 * x0 + p01 * x1 + p02 * x2 + p03 * x3
+    px1 = p10 * x0 + p11 * x1 + p12 * x2 + p13 * x3
+    px2 = p20 * x0 + p21 * x1 + p22 * x2 + p23 * x3
+    px3 = p30 * x0 + p31 * x1 + p32 * x2 + p33 * x3
+    denom = b + q * (x0 * px0 + x1 * px1 + x2 * px2 + x3 * px3)
+    e = target - (x0 * t0 + x1 * t1 + x2 * t2 + x3 * t3)
+    g0, g1, g2, g3 = q * px0 / denom, q * px1 / denom, q * px2 / denom, q * px3 / denom
+    t0, t1, t2, t3 = t0 + g0 * e, t1 + g1 * e, t2 + g2 * e, t3 + g3 * e
+    ib = 1.0 / b
+    d00 = (p00 - g0 * px0) * ib
+    d11 = (p11 - g1 * px1) * ib
+    d22 = (p22 - g2 * px2) * ib
+    d33 = (p33 - g3 * px3) * ib
+    s01 = 0.5 * ((p01 - g0 * px1) * ib + (p10 - g1 * px0) * ib)
+    s02 = 0.5 * ((p02 - g0 * px2) * ib + (p20 - g2 * px0) * ib)
+    s03 = 0.5 * ((p03 - g0 * px3) * ib + (p30 - g3 * px0) * ib)
+    s12 = 0.5 * ((p12 - g1 * px2) * ib + (p21 - g2 * px1) * ib)
+    s13 = 0.5 * ((p13 - g1 * px3) * ib + (p31 - g3 * px1) * ib)
+    s23 = 0.5 * ((p23 - g2 * px3) * ib + (p32 - g3 * px2) * ib)
+    trace = d00 + d11 + d22 + d33
+    scale = limit / trace if trace > limit else 1.0
+    total = trace + 2.0 * (s01 + s02 + s03 + s12 + s13 + s23)
+    if not (denom > 0.0 and math.isfinite(t0 + t1 + t2 + t3) and math.isfinite(total * scale)):
+        return e, False
+    if scale != 1.0:
+        d00, d11, d22, d33 = d00 * scale, d11 * scale, d22 * scale, d33 * scale
+        s01, s02, s03 = s01 * scale, s02 * scale, s03 * scale
+        s12, s13, s23 = s12 * scale, s13 * scale, s23 * scale
+    theta[k, 0], theta[k, 1], theta[k, 2], theta[k, 3] = t0, t1, t2, t3
+    p[k, 0, 0], p[k, 0, 1], p[k, 0, 2], p[k, 0, 3] = d00, s01, s02, s03
+    p[k, 1, 0], p[k, 1, 1], p[k, 1, 2], p[k, 1, 3] = s01, d11, s12, s13
+    p[k, 2, 0], p[k, 2, 1], p[k, 2, 2], p[k, 2, 3] = s02, s12, d22, s23
+    p[k, 3, 0], p[k, 3, 1], p[k, 3, 2], p[k, 3, 3] = s03, s13, s23, d33
+    return e, True
+
+
 @njit(cache=True)
 def rls_update(
     k0: int,
@@ -397,9 +451,16 @@ def rls_update(
     """
     n = theta.shape[1]
     px = work[0, 0]
+    gain = work[0, 1]
+    th = work[0, 2]
     pn = work[1]
     for k in range(k0, k1):
         if not mask[k]:
+            continue
+        if n == 4:  # the STR: unrolled, in registers (same operations as below)
+            error[k], ok[k] = _rls_update4(
+                k, theta, p, x, target[k], beta[k], weight[k], trace_limit[k]
+            )
             continue
         b = beta[k]
         q = weight[k]
@@ -416,38 +477,38 @@ def rls_update(
             pred += x[k, a] * theta[k, a]
         e = target[k] - pred
         error[k] = e
-        # gain a = q px_a / denom; theta and P into scratch first (unchanged on failure).
+        # theta and P into scratch first: a failed update leaves the lane unchanged.
         th_sum = 0.0
         for a in range(n):
-            work[0, 1, a] = theta[k, a] + (q * px[a] / denom) * e
-            th_sum += work[0, 1, a]
-        for a in range(n):
-            ga = q * px[a] / denom
-            for c in range(n):
-                pn[a, c] = (p[k, a, c] - ga * px[c]) / b
+            gain[a] = q * px[a] / denom
+            th[a] = theta[k, a] + gain[a] * e
+            th_sum += th[a]
+        # (P - K (P x)') / beta, symmetrised as 0.5 (M + M'); one division for 1/beta.
+        inv_b = 1.0 / b
         trace = 0.0
         for a in range(n):
-            trace += pn[a, a]
+            d = (p[k, a, a] - gain[a] * px[a]) * inv_b
+            pn[a, a] = d
+            trace += d
             for c in range(a + 1, n):
-                s = 0.5 * (pn[a, c] + pn[c, a])
+                s = 0.5 * (
+                    (p[k, a, c] - gain[a] * px[c]) * inv_b + (p[k, c, a] - gain[c] * px[a]) * inv_b
+                )
                 pn[a, c] = s
                 pn[c, a] = s
-        # (the diagonal is 0.5 (d + d) = d exactly)
         scale = trace_limit[k] / trace if trace > trace_limit[k] else 1.0
         p_sum = 0.0
         for a in range(n):
             for c in range(n):
-                if scale != 1.0:
-                    pn[a, c] *= scale
                 p_sum += pn[a, c]
-        if not (denom > 0.0 and math.isfinite(th_sum) and math.isfinite(p_sum)):
+        if not (denom > 0.0 and math.isfinite(th_sum) and math.isfinite(p_sum * scale)):
             ok[k] = False
             continue
         ok[k] = True
         for a in range(n):
-            theta[k, a] = work[0, 1, a]
+            theta[k, a] = th[a]
             for c in range(n):
-                p[k, a, c] = pn[a, c]
+                p[k, a, c] = pn[a, c] * scale if scale != 1.0 else pn[a, c]
 
 
 # -- self-tuning regulator -----------------------------------------------------------------
