@@ -365,7 +365,8 @@ def _rls_update4(
     px3 = p30 * x0 + p31 * x1 + p32 * x2 + p33 * x3
     denom = b + q * (x0 * px0 + x1 * px1 + x2 * px2 + x3 * px3)
     e = target - (x0 * t0 + x1 * t1 + x2 * t2 + x3 * t3)
-    g0, g1, g2, g3 = q * px0 / denom, q * px1 / denom, q * px2 / denom, q * px3 / denom
+    qd = q / denom
+    g0, g1, g2, g3 = qd * px0, qd * px1, qd * px2, qd * px3
     t0, t1, t2, t3 = t0 + g0 * e, t1 + g1 * e, t2 + g2 * e, t3 + g3 * e
     ib = 1.0 / b
     d00 = (p00 - g0 * px0) * ib
@@ -479,8 +480,9 @@ def rls_update(
         error[k] = e
         # theta and P into scratch first: a failed update leaves the lane unchanged.
         th_sum = 0.0
+        qd = q / denom
         for a in range(n):
-            gain[a] = q * px[a] / denom
+            gain[a] = qd * px[a]
             th[a] = theta[k, a] + gain[a] * e
             th_sum += th[a]
         # (P - K (P x)') / beta, symmetrised as 0.5 (M + M'); one division for 1/beta.

@@ -83,12 +83,20 @@ LANES: dict[str, LaneSpec] = {
 NAMES = list(LANES)
 #: Lanes whose every operation is the scalar one (no BLAS product in the scalar step).
 EXACT = {"open loop (diverges)", "ramp + release, fixed gain"}
-#: The indirect controller on the full-order plant refuses most redesigns (degenerate
-#: estimates): which law is kept is a threshold decision, and round-off flips it. Its
-#: trajectory agrees to TOLERANCE for the first 10 s (measured: 1e-14 up to 12 s), then
-#: decorrelates (1e-3 from about 21 s); its results agree only statistically.
-CHAOTIC = {"full order 1, indirect"}
-CHAOTIC_AGREEMENT = 1000  # samples
+#: Lanes whose closed loop itself amplifies round-off, compared over their first samples:
+#: the adaptive controllers on the full-order plant. The STR there adapts a 4-parameter law
+#: to a 14-state plant with nearly unexcited directions; round-off grows by ~1e3 every 12 s
+#: in configurations 2 and 3 (the scalar core with beta moved by one ulp departs from
+#: itself at the same rate, see test_full_order_sensitivity_is_the_scalar_cores_own). The
+#: indirect controller refuses most redesigns there, and round-off flips which law is kept.
+#: Measured: agreement below 1e-9 for the first 20 s (STR) and 10 s (indirect); after that
+#: the runs agree only statistically. Values: samples compared to TOLERANCE.
+SENSITIVE = {
+    "full order 1, ramp, STR": 2000,
+    "full order 2, release 2 -> 3, STR": 2000,
+    "full order 3, 1.3 Vf, STR": 2000,
+    "full order 1, indirect": 1000,
+}
 
 
 def relative_difference(batch: np.ndarray, scalar: np.ndarray) -> float:
@@ -132,17 +140,14 @@ def test_lane_reproduces_scalar_run(name: str, batch_traces: tuple) -> None:
     b, s = batch[name], scalar[name]
     assert b.status == s.status
     br, sr = b.result, s.result
-    if name in CHAOTIC:
-        assert b.status is LaneStatus.COMPLETED
-        assert relative_difference(br.y[:CHAOTIC_AGREEMENT], sr.y[:CHAOTIC_AGREEMENT]) <= TOLERANCE
-        return
     assert b.stop_index == s.stop_index
-    for field in ("mode", "adapting", "stores_released", "saturated"):
+    n = SENSITIVE.get(name, sr.y.size)
+    for field in ("mode", "adapting", "stores_released"):
         np.testing.assert_array_equal(getattr(br, field), getattr(sr, field), err_msg=field)
+    np.testing.assert_array_equal(br.saturated[:n], sr.saturated[:n])
     tol = 0.0 if name in EXACT else TOLERANCE
     if s.status is not LaneStatus.COMPLETED and name not in EXACT:
         tol = DIVERGING_TOLERANCE
-    n = CHAOTIC_AGREEMENT if name in CHAOTIC else sr.y.size
     for field in ("y", "u_commanded", "u_applied", "theta", "prediction_error", "beta"):
         diff = relative_difference(getattr(br, field)[:n], getattr(sr, field)[:n])
         # (the prediction error of a non-adapting step is a BLAS dot product in the STR)
@@ -156,7 +161,7 @@ def test_stable_adaptive_lanes_meet_the_stated_tolerance(batch_traces: tuple) ->
     batch, scalar, _ = batch_traces
     worst = 0.0
     for name in NAMES:
-        if scalar[name].status is LaneStatus.COMPLETED and name not in CHAOTIC:
+        if scalar[name].status is LaneStatus.COMPLETED and name not in SENSITIVE:
             for field in ("y", "u_applied", "theta"):
                 d = relative_difference(
                     getattr(batch[name].result, field), getattr(scalar[name].result, field)
@@ -207,12 +212,13 @@ def test_diverging_lanes_do_not_change_the_others() -> None:
 @pytest.mark.parametrize("name", NAMES)
 def test_per_lane_results_match_the_scalar_trace(name: str, batch_traces: tuple) -> None:
     """The batch's running sums equal the numpy metrics of the scalar trajectory."""
-    _, scalar, result = batch_traces
+    batch, scalar, result = batch_traces
     k = NAMES.index(name)
     got = result.lane(k)
     want = trace_metrics(LANES[name], scalar[name])
     assert got.status == want.status and got.stop_index == want.stop_index
-    if name in CHAOTIC:
+    whole = relative_difference(batch[name].result.y, scalar[name].result.y)
+    if name in SENSITIVE and whole > TOLERANCE:  # the runs parted: statistics only
         assert got.rms_y == pytest.approx(want.rms_y, rel=0.25)
         return
     for field in want._fields[2:]:
@@ -273,3 +279,24 @@ def test_lanes_of_different_lengths_and_chunk_sizes() -> None:
         np.testing.assert_array_equal(ta.result.y, tb.result.y)
     scalar = run_lane_scalar(specs[2]).result
     assert relative_difference(a.traces[2].result.y, scalar.y) <= TOLERANCE
+
+
+def test_full_order_sensitivity_is_the_scalar_cores_own() -> None:
+    """The full-order STR loop parts from itself when beta moves by one ulp, as the batch does.
+
+    So the batch's departure after ~20 s on configuration 2 is the loop's amplification of
+    round-off, not an error of the batch: both differences grow alike.
+    """
+    spec = LaneSpec(plant="full_order", configuration=2, speed=RAMP, seed=0, duration=50.0)
+    nudged = LaneSpec(
+        plant="full_order", configuration=2, speed=RAMP, seed=0, duration=50.0,
+        beta=float(np.nextafter(0.985, 1.0)),
+    )  # fmt: skip
+    ref = run_lane_scalar(spec).result.y
+    self_diff = relative_difference(run_lane_scalar(nudged).result.y, ref)
+    batch = simulate_batch([spec], record=True)
+    assert batch.traces is not None
+    y = batch.traces[0].result.y
+    assert relative_difference(y[:2000], ref[:2000]) <= TOLERANCE
+    assert self_diff > 1e-6  # the scalar core is as sensitive to one ulp
+    assert relative_difference(y, ref) < 1e3 * self_diff
