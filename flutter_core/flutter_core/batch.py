@@ -101,7 +101,7 @@ def _metric_arrays(
     )
     settle_start = np.array([settle_index(s) for s in reps], dtype=np.int64)
     thr = np.array([settings.settle_factor * r.rms_y_optimal for r in refs], dtype=float)
-    thr2 = np.where(np.isfinite(thr), thr * thr, np.nan)
+    thr2 = np.where(np.isfinite(thr), w * thr * thr, np.nan)  # bound on the window's sum of y^2
     xi = np.array([r.xi for r in refs], dtype=float)
     metrics = (
         *_expand((q0, final_start, settle_start, thr2), cls),

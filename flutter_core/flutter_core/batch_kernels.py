@@ -807,7 +807,7 @@ def _accumulate(
 
     ``acc[k] = (sum y^2, sum u^2, saturated samples, max |u|, sum phi^2 over the final
     window, sum y^2 over the final window, u_{t-1}, ring sum)``; ``ring[k]`` holds the last
-    ``W`` values of ``y^2`` for the 1 s moving rms.
+    ``W`` values of ``y^2`` for the 1 s moving rms; ``settle_thr2[k] = W thr^2`` bounds their sum.
     """
     w = ring.shape[1]
     for k in range(k0, k1):
@@ -838,7 +838,7 @@ def _accumulate(
                 acc[k, 7] = s
             acc[k, 7] += y2 - ring[k, slot]
             ring[k, slot] = y2
-            if i - e >= w - 1 and not acc[k, 7] / w <= settle_thr2[k]:
+            if i - e >= w - 1 and not acc[k, 7] <= settle_thr2[k]:
                 last_violation[k] = i
 
 

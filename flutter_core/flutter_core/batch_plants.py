@@ -6,8 +6,8 @@ constructor leaves it (:class:`~flutter_core.plant.ReducedOrderPlant`,
 
 Noise: lane ``k`` draws the scalar plant's stream for its seed, ``Generator(PCG64(seed))``
 standard normals in pairs. The scalar plants draw blocks of ``(4096, 2)``; the generator's
-stream does not depend on the block shape, so :class:`NoiseStreams` fills blocks of
-``(chunk, 2)`` per lane (``noise[k, j]`` is draw ``d0 + j`` of lane ``k``).
+stream does not depend on the block shape, so :class:`~flutter_core.batch_noise.NoiseStreams`
+fills blocks of ``(chunk, 2)`` per lane (``noise[k, j]`` is draw ``d0 + j`` of lane ``k``).
 """
 
 from __future__ import annotations
@@ -18,11 +18,12 @@ from collections.abc import Sequence
 from typing import NamedTuple
 
 import numpy as np
-from numpy.random import PCG64, Generator
 from numpy.typing import NDArray
 
 from .batch_kernels import RUNNING, full_order_matrices
+from .batch_noise import NoiseStreams
 from .batch_spec import LaneSpec
+from .errors import ConfigurationError
 from .flight import FlightCondition, ParameterVariation, reduced_model_at
 from .full_order import GUST_RMS_PER_UNIT_INTENSITY, full_order_model, released_model
 from .models import NoiseIntensities, discrete_intensities
@@ -38,29 +39,6 @@ __all__ = [
 ]
 
 Array = NDArray[np.float64]
-
-
-class NoiseStreams:
-    """One ``Generator(PCG64(seed))`` per lane, read in blocks of ``chunk`` draws.
-
-    Parameters
-    ----------
-    seeds : sequence of int
-        Seed of each lane.
-    chunk : int
-        Draws per block.
-    """
-
-    def __init__(self, seeds: Sequence[int], chunk: int) -> None:
-        self._rngs = [Generator(PCG64(int(s))) for s in seeds]
-        self.buffer: Array = np.empty((len(self._rngs), int(chunk), 2))
-
-    def fill(self, status: NDArray[np.int64] | None = None) -> None:
-        """Draw the next block of every lane (lanes that stopped are left alone)."""
-        buf = self.buffer
-        for k, rng in enumerate(self._rngs):
-            if status is None or status[k] == RUNNING:
-                rng.standard_normal(out=buf[k])
 
 
 class LaneArrays(NamedTuple):
@@ -194,7 +172,7 @@ def full_order_lanes(
     ratios = np.array(full[0].speed_ratios, dtype=float)
     for m in full:
         if not np.array_equal(np.array(m.speed_ratios), ratios):
-            raise ValueError("full-order models with different speed grids")  # pragma: no cover
+            raise ConfigurationError("full-order models with different speed grids")
     grid_a = np.array([[p.a for p in m.grid] for m in full])
     grid_b1 = np.array([[p.b1[:, 0] for p in m.grid] for m in full])
     grid_d1 = np.array([[p.d1[:, 0] for p in m.grid] for m in full])

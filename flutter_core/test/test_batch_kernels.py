@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from flutter_core.batch_kernels import full_order_matrices, reduced_coefficients, rls_update
-from flutter_core.batch_plants import NoiseStreams
+from flutter_core.batch_noise import NoiseStreams
 from flutter_core.batch_spec import LaneSpec, SpeedProfile
 from flutter_core.errors import ConfigurationError, FlutterCoreError
 from flutter_core.flight import (
@@ -175,6 +175,22 @@ def test_full_order_matrices_are_the_plants(released: bool) -> None:
         phi = math.exp(-0.01 * r * 1.03 * model.flutter.speed / 100.0)
         assert scal[0, 1] == phi
         assert scal[0, 2] == gust_rms * math.sqrt(1.0 - phi**2)
+
+
+def test_compiled_streams_are_numpys_generator() -> None:
+    """PCG64 + ziggurat compiled: numpy's ``standard_normal`` element for element.
+
+    4 x 10^5 normals per seed pass through the ziggurat's wedge (~1 %) and tail (~0.03 %)
+    branches many times.
+    """
+    from numpy.random import PCG64, Generator  # noqa: PLC0415
+
+    seeds = [0, 1, 17, 2**40 + 3, 2**63 - 1]
+    streams = NoiseStreams(seeds, chunk=200_000)
+    streams.fill()
+    for k, seed in enumerate(seeds):
+        ref = Generator(PCG64(seed)).standard_normal((200_000, 2))
+        np.testing.assert_array_equal(streams.buffer[k], ref)
 
 
 def test_noise_streams_are_the_plants_stream() -> None:
