@@ -1,7 +1,7 @@
 """Throughput of the batch simulator against the scalar core, both measured in this run.
 
-Two cases, each the paper's ramp (0.9 -> 1.3 Vf over the run, fixed gain until V = Vf, then
-the adaptive STR):
+Two cases, each the paper's ramp (0.9 -> 1.3 Vf over 20 s, then held; fixed gain until
+V = Vf, then the adaptive STR), 60 s per lane:
 
 * reduced-order plant, STR: target >= 1e7 samples/s and >= 300 x the scalar core;
 * full-order plant (configuration 1), STR: target >= 1e6 samples/s and >= 100 x.
@@ -47,7 +47,7 @@ class Case:
 
 
 def _specs(case: Case, lanes: int, duration: float) -> list[LaneSpec]:
-    ramp = SpeedProfile.ramp(duration=duration / 2.0)
+    ramp = SpeedProfile.ramp()  # 0.9 -> 1.3 Vf over 20 s, then held
     return [LaneSpec(plant=case.plant, speed=ramp, duration=duration, seed=s) for s in range(lanes)]
 
 

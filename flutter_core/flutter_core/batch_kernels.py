@@ -116,33 +116,59 @@ def reduced_coefficients(
 
 
 @njit(cache=True)
-def _reduced_conditions(
-    k0: int,
-    k1: int,
-    i: int,
+def _reduced_class_table(
+    s0: int,
+    s1: int,
     dt: float,
-    status: np.ndarray,
     speed: np.ndarray,
     release_index: np.ndarray,
     variation: np.ndarray,
     cur_r: np.ndarray,
     cur_rel: np.ndarray,
     coef: np.ndarray,
+    table: np.ndarray,
 ) -> None:
-    """Condition schedule of ``simulate_closed_loop``: new coefficients where it changed."""
-    t = i * dt
+    """Condition schedule of ``simulate_closed_loop`` for samples ``s0 <= i < s1``, per class.
+
+    Lanes that differ only in their seed (a class ``c``) share their flight conditions, so
+    the coefficients are computed once per class, where the condition changed, and written
+    to ``table[c, i - s0] = (a1, a2, b0, b1, V/Vf, released)``.
+    """
+    for c in range(cur_r.size):
+        for i in range(s0, s1):
+            r = _speed_ratio(i * dt, speed[c, 0], speed[c, 1], speed[c, 2], speed[c, 3])
+            rel = 0 <= release_index[c] <= i
+            if r != cur_r[c] or rel != cur_rel[c]:
+                a1, a2, b0, b1 = reduced_coefficients(
+                    r, rel, variation[c, 0], variation[c, 1], variation[c, 2], dt
+                )
+                coef[c, 0], coef[c, 1], coef[c, 2], coef[c, 3] = a1, a2, b0, b1
+                cur_r[c] = r
+                cur_rel[c] = rel
+            j = i - s0
+            for a in range(4):
+                table[c, j, a] = coef[c, a]
+            table[c, j, 4] = r
+            table[c, j, 5] = 1.0 if rel else 0.0
+
+
+@njit(cache=True)
+def _lane_conditions(
+    k0: int,
+    k1: int,
+    status: np.ndarray,
+    cls: np.ndarray,
+    speed: np.ndarray,
+    released: np.ndarray,
+    lane_r: np.ndarray,
+    lane_rel: np.ndarray,
+) -> None:
+    """Each lane's ``V/Vf`` and stores state from its class (for the records)."""
     for k in range(k0, k1):
         if status[k] != RUNNING:
             continue
-        r = _speed_ratio(t, speed[k, 0], speed[k, 1], speed[k, 2], speed[k, 3])
-        rel = 0 <= release_index[k] <= i
-        if r != cur_r[k] or rel != cur_rel[k]:
-            a1, a2, b0, b1 = reduced_coefficients(
-                r, rel, variation[k, 0], variation[k, 1], variation[k, 2], dt
-            )
-            coef[k, 0], coef[k, 1], coef[k, 2], coef[k, 3] = a1, a2, b0, b1
-            cur_r[k] = r
-            cur_rel[k] = rel
+        lane_r[k] = speed[cls[k]]
+        lane_rel[k] = released[cls[k]] != 0
 
 
 @njit(cache=True)
@@ -195,12 +221,10 @@ def full_order_matrices(
 
 
 @njit(cache=True)
-def _full_conditions(
-    k0: int,
-    k1: int,
+def _full_class_conditions(
     i: int,
+    classes: np.ndarray,
     dt: float,
-    status: np.ndarray,
     speed: np.ndarray,
     release_index: np.ndarray,
     variation: np.ndarray,
@@ -219,10 +243,13 @@ def _full_conditions(
     vec: np.ndarray,
     scal: np.ndarray,
 ) -> None:
+    """Condition schedule of ``simulate_closed_loop`` for the ``classes`` of one lane block.
+
+    Lanes that differ only in their seed (a class) share their matrices; a class's matrices
+    are a function of the sample alone, so each lane block brings them to its sample.
+    """
     t = i * dt
-    for k in range(k0, k1):
-        if status[k] != RUNNING:
-            continue
+    for k in classes:
         r = _speed_ratio(t, speed[k, 0], speed[k, 1], speed[k, 2], speed[k, 3])
         rel = 0 <= release_index[k] <= i
         if r != cur_r[k] or rel != cur_rel[k]:
@@ -258,7 +285,9 @@ def _reduced_advance(
     u: np.ndarray,
     noise: np.ndarray,
     pos: int,
-    coef: np.ndarray,
+    table: np.ndarray,
+    cls: np.ndarray,
+    j: int,
     std: np.ndarray,
     state: np.ndarray,
 ) -> None:
@@ -270,9 +299,8 @@ def _reduced_advance(
         w = noise[k, pos, 1] * std[k, 1]
         y, y1, u1, v1 = state[k, 0], state[k, 1], state[k, 2], state[k, 3]
         uk = u[k]
-        y_next = (
-            -coef[k, 0] * y - coef[k, 1] * y1 + coef[k, 2] * (uk + v) + coef[k, 3] * (u1 + v1) + w
-        )
+        cf = table[cls[k], j]
+        y_next = -cf[0] * y - cf[1] * y1 + cf[2] * (uk + v) + cf[3] * (u1 + v1) + w
         state[k, 0], state[k, 1], state[k, 2], state[k, 3] = y_next, y, uk, v
 
 
@@ -287,6 +315,7 @@ def _full_advance(
     mat_a: np.ndarray,
     vec: np.ndarray,
     scal: np.ndarray,
+    cls: np.ndarray,
     w_std: np.ndarray,
     x: np.ndarray,
     gust: np.ndarray,
@@ -300,18 +329,19 @@ def _full_advance(
             continue
         uk = u[k]
         g = gust[k]
+        c = cls[k]
         for p in range(n):
             acc = 0.0
             for q in range(n):
-                acc += mat_a[k, p, q] * x[k, q]
-            work[p] = acc + vec[k, 0, p] * uk + vec[k, 1, p] * g
-        g = scal[k, 1] * g + scal[k, 2] * noise[k, pos, 0]
+                acc += mat_a[c, p, q] * x[k, q]
+            work[p] = acc + vec[c, 0, p] * uk + vec[c, 1, p] * g
+        g = scal[c, 1] * g + scal[c, 2] * noise[k, pos, 0]
         cx = 0.0
         for p in range(n):
             x[k, p] = work[p]
-            cx += vec[k, 2, p] * work[p]
+            cx += vec[c, 2, p] * work[p]
         gust[k] = g
-        y[k] = cx + scal[k, 0] * g + w_std[k] * noise[k, pos, 1]
+        y[k] = cx + scal[c, 0] * g + w_std[k] * noise[k, pos, 1]
 
 
 # -- divergence ----------------------------------------------------------------------------
@@ -887,6 +917,11 @@ def _record(
 
 
 # -- drivers -------------------------------------------------------------------------------
+#: Samples per condition table of the reduced-order drivers.
+SUB_CHUNK = 64
+
+
+# fmt: off
 @njit(cache=True)
 def run_reduced_str_chunk(
     i0: int,
@@ -903,23 +938,14 @@ def run_reduced_str_chunk(
 ) -> None:
     """Samples ``i0 <= i < i1`` of reduced-order lanes with the STR (any mode).
 
-    ``noise[k, d - d0]`` is draw ``d`` of lane ``k``; sample ``i`` advances with draw ``i + 1``.
+    ``noise[k, d - d0]`` is draw ``d`` of lane ``k``; sample ``i`` advances with draw
+    ``i + 1``. Per block of ``SUB_CHUNK`` samples the class conditions are tabulated, then
+    each block of ``LANE_BLOCK`` lanes runs through those samples.
     """
-    status, stop, steps, limit, speed, release_index = lanes
-    variation, cur_r, cur_rel, coef, std, state = plant
-    (
-        mode,
-        index,
-        hist,
-        release_step,
-        par,
-        theta,
-        p,
-        theta0,
-        switch_index,
-        release_signal,
-        trace_limit,
-    ) = ctrl
+    status, stop, steps, limit, _speed, _release = lanes
+    c_speed, c_release, variation, cur_r, cur_rel, coef, std, state, cls = plant
+    (mode, index, hist, release_step, par, theta, p, theta0, switch_index, release_signal,
+     trace_limit) = ctrl
     q0, final_start, settle_start, settle_thr2, ring, acc, last_violation, ring_slot = metrics
     rec_f, rec_theta, rec_i = rec
     n = status.size
@@ -935,84 +961,36 @@ def run_reduced_str_chunk(
     law = np.empty((n, 4))
     work = np.empty((2, 4, 4))
     y = np.empty(n)
-    for k0 in range(0, n, LANE_BLOCK):
-        k1 = min(n, k0 + LANE_BLOCK)
-        for i in range(i0, i1):
-            for k in range(k0, k1):
-                y[k] = state[k, 0]
-            _str_events(k0, k1, i, status, switch_index, release_signal, mode, release_step)
-            _reduced_conditions(
-                k0, k1, i, dt, status, speed, release_index, variation, cur_r, cur_rel, coef
-            )
-            _check_lanes(k0, k1, i, y, limit, steps, status, stop)
-            _str_regressor(
-                k0, k1, status, y, mode, index, hist, release_step, par, x, target, beta, adapting
-            )
-            rls_update(
-                k0, k1, theta, p, x, target, beta, weight, trace_limit, adapting, error, ok, work
-            )
-            _str_law(
-                k0,
-                k1,
-                status,
-                stop,
-                i,
-                y,
-                mode,
-                index,
-                hist,
-                release_step,
-                par,
-                theta,
-                theta0,
-                x,
-                target,
-                adapting,
-                ok,
-                error,
-                u_cmd,
-                u_app,
-                law,
-            )
-            _accumulate(
-                k0,
-                k1,
-                i,
-                status,
-                y,
-                u_cmd,
-                u_app,
-                q0,
-                final_start,
-                settle_start,
-                settle_thr2,
-                ring,
-                acc,
-                last_violation,
-                ring_slot,
-            )
-            if record:
-                _record(
-                    k0,
-                    k1,
-                    i,
-                    status,
-                    rec_f,
-                    rec_theta,
-                    rec_i,
-                    y,
-                    u_cmd,
-                    u_app,
-                    beta,
-                    error,
-                    p,
-                    law,
-                    cur_r,
-                    cur_rel,
-                    mode,
-                    adapting,
-                )
-            _reduced_advance(k0, k1, status, u_app, noise, i + 1 - d0, coef, std, state)
+    lane_r = np.empty(n)
+    lane_rel = np.zeros(n, dtype=np.bool_)
+    table = np.empty((cur_r.size, SUB_CHUNK, 6))
+    for s0 in range(i0, i1, SUB_CHUNK):
+        s1 = min(i1, s0 + SUB_CHUNK)
+        _reduced_class_table(s0, s1, dt, c_speed, c_release, variation, cur_r, cur_rel, coef,
+                             table)
+        for k0 in range(0, n, LANE_BLOCK):
+            k1 = min(n, k0 + LANE_BLOCK)
+            for i in range(s0, s1):
+                j = i - s0
+                for k in range(k0, k1):
+                    y[k] = state[k, 0]
+                _str_events(k0, k1, i, status, switch_index, release_signal, mode, release_step)
+                _check_lanes(k0, k1, i, y, limit, steps, status, stop)
+                _str_regressor(k0, k1, status, y, mode, index, hist, release_step, par, x,
+                               target, beta, adapting)
+                rls_update(k0, k1, theta, p, x, target, beta, weight, trace_limit, adapting,
+                           error, ok, work)
+                _str_law(k0, k1, status, stop, i, y, mode, index, hist, release_step, par,
+                         theta, theta0, x, target, adapting, ok, error, u_cmd, u_app, law)
+                _accumulate(k0, k1, i, status, y, u_cmd, u_app, q0, final_start, settle_start,
+                            settle_thr2, ring, acc, last_violation, ring_slot)
+                if record:
+                    _lane_conditions(k0, k1, status, cls, table[:, j, 4], table[:, j, 5],
+                                     lane_r, lane_rel)
+                    _record(k0, k1, i, status, rec_f, rec_theta, rec_i, y, u_cmd, u_app, beta,
+                            error, p, law, lane_r, lane_rel, mode, adapting)
+                _reduced_advance(k0, k1, status, u_app, noise, i + 1 - d0, table, cls, j, std,
+                                 state)
 
 
 @njit(cache=True)
@@ -1030,23 +1008,17 @@ def run_full_str_chunk(
     record: bool,
     rec: tuple,
 ) -> None:
-    """Samples ``i0 <= i < i1`` of full-order lanes with the STR (any mode)."""
-    status, stop, steps, limit, speed, release_index = lanes
-    variation, models, cur_r, cur_rel, gust_rms, w_std, mat_a, vec, scal, xs, gust, yp = plant
+    """Samples ``i0 <= i < i1`` of full-order lanes with the STR (any mode).
+
+    Each block of ``LANE_BLOCK`` lanes runs through the samples; at each sample it brings the
+    matrices of its lanes' classes to that sample (recomputed where the condition changed).
+    """
+    status, stop, steps, limit, _speed, _release = lanes
+    (c_speed, c_release, variation, models, cur_r, cur_rel, gust_rms, mat_a, vec, scal, w_std,
+     xs, gust, yp, cls, block_ptr, block_classes) = plant
     ratios, flutter_speed, grid_a, grid_b1, grid_d1, grid_c, grid_d2 = grids
-    (
-        mode,
-        index,
-        hist,
-        release_step,
-        par,
-        theta,
-        p,
-        theta0,
-        switch_index,
-        release_signal,
-        trace_limit,
-    ) = ctrl
+    (mode, index, hist, release_step, par, theta, p, theta0, switch_index, release_signal,
+     trace_limit) = ctrl
     q0, final_start, settle_start, settle_thr2, ring, acc, last_violation, ring_slot = metrics
     rec_f, rec_theta, rec_i = rec
     n = status.size
@@ -1062,118 +1034,33 @@ def run_full_str_chunk(
     law = np.empty((n, 4))
     work = np.empty((2, 4, 4))
     pwork = np.empty(xs.shape[1])
-    for k0 in range(0, n, LANE_BLOCK):
+    lane_r = np.empty(n)
+    lane_rel = np.zeros(n, dtype=np.bool_)
+    for b in range(block_ptr.size - 1):
+        k0 = b * LANE_BLOCK
         k1 = min(n, k0 + LANE_BLOCK)
+        classes = block_classes[block_ptr[b]:block_ptr[b + 1]]
         for i in range(i0, i1):
+            _full_class_conditions(i, classes, dt, c_speed, c_release, variation, models, cur_r,
+                                   cur_rel, ratios, flutter_speed, grid_a, grid_b1, grid_d1,
+                                   grid_c, grid_d2, gust_rms, mat_a, vec, scal)
             _str_events(k0, k1, i, status, switch_index, release_signal, mode, release_step)
-            _full_conditions(
-                k0,
-                k1,
-                i,
-                dt,
-                status,
-                speed,
-                release_index,
-                variation,
-                models,
-                cur_r,
-                cur_rel,
-                ratios,
-                flutter_speed,
-                grid_a,
-                grid_b1,
-                grid_d1,
-                grid_c,
-                grid_d2,
-                gust_rms,
-                mat_a,
-                vec,
-                scal,
-            )
             _check_lanes(k0, k1, i, yp, limit, steps, status, stop)
-            _str_regressor(
-                k0, k1, status, yp, mode, index, hist, release_step, par, x, target, beta, adapting
-            )
-            rls_update(
-                k0, k1, theta, p, x, target, beta, weight, trace_limit, adapting, error, ok, work
-            )
-            _str_law(
-                k0,
-                k1,
-                status,
-                stop,
-                i,
-                yp,
-                mode,
-                index,
-                hist,
-                release_step,
-                par,
-                theta,
-                theta0,
-                x,
-                target,
-                adapting,
-                ok,
-                error,
-                u_cmd,
-                u_app,
-                law,
-            )
-            _accumulate(
-                k0,
-                k1,
-                i,
-                status,
-                yp,
-                u_cmd,
-                u_app,
-                q0,
-                final_start,
-                settle_start,
-                settle_thr2,
-                ring,
-                acc,
-                last_violation,
-                ring_slot,
-            )
+            _str_regressor(k0, k1, status, yp, mode, index, hist, release_step, par, x, target,
+                           beta, adapting)
+            rls_update(k0, k1, theta, p, x, target, beta, weight, trace_limit, adapting, error,
+                       ok, work)
+            _str_law(k0, k1, status, stop, i, yp, mode, index, hist, release_step, par, theta,
+                     theta0, x, target, adapting, ok, error, u_cmd, u_app, law)
+            _accumulate(k0, k1, i, status, yp, u_cmd, u_app, q0, final_start, settle_start,
+                        settle_thr2, ring, acc, last_violation, ring_slot)
             if record:
-                _record(
-                    k0,
-                    k1,
-                    i,
-                    status,
-                    rec_f,
-                    rec_theta,
-                    rec_i,
-                    yp,
-                    u_cmd,
-                    u_app,
-                    beta,
-                    error,
-                    p,
-                    law,
-                    cur_r,
-                    cur_rel,
-                    mode,
-                    adapting,
-                )
-            _full_advance(
-                k0,
-                k1,
-                status,
-                u_app,
-                noise,
-                i + 1 - d0,
-                mat_a,
-                vec,
-                scal,
-                w_std,
-                xs,
-                gust,
-                yp,
-                pwork,
-            )
+                _lane_conditions(k0, k1, status, cls, cur_r, cur_rel, lane_r, lane_rel)
+                _record(k0, k1, i, status, rec_f, rec_theta, rec_i, yp, u_cmd, u_app, beta,
+                        error, p, law, lane_r, lane_rel, mode, adapting)
+            _full_advance(k0, k1, status, u_app, noise, i + 1 - d0, mat_a, vec, scal, cls,
+                          w_std, xs, gust, yp, pwork)
+# fmt: on
 
 
 @njit(cache=True)
@@ -1264,6 +1151,7 @@ def _indirect_scratch(n: int) -> tuple:
     )
 
 
+# fmt: off
 @njit(cache=True)
 def run_reduced_indirect_chunk(
     i0: int,
@@ -1279,71 +1167,40 @@ def run_reduced_indirect_chunk(
     rec: tuple,
 ) -> None:
     """Samples ``i0 <= i < i1`` of reduced-order lanes with the indirect adaptive GMV."""
-    status, stop, steps, limit, speed, release_index = lanes
-    variation, cur_r, cur_rel, coef, std, state = plant
+    status, stop, steps, limit, _speed, _release = lanes
+    c_speed, c_release, variation, cur_r, cur_rel, coef, std, state, cls = plant
     q0, final_start, settle_start, settle_thr2, ring, acc, last_violation, ring_slot = metrics
     rec_f, rec_theta, rec_i = rec
     mode, p, switch_index, beta_nom = ctrl[0], ctrl[6], ctrl[11], ctrl[12]
     n = status.size
     scratch = _indirect_scratch(n)
-    adapting, error, u_cmd, u_app, law = (
-        scratch[3],
-        scratch[5],
-        scratch[7],
-        scratch[8],
-        scratch[9],
-    )
+    adapting, error, u_cmd, u_app, law = scratch[3], scratch[5], scratch[7], scratch[8], scratch[9]
     y = np.empty(n)
-    for k0 in range(0, n, LANE_BLOCK):
-        k1 = min(n, k0 + LANE_BLOCK)
-        for i in range(i0, i1):
-            for k in range(k0, k1):
-                y[k] = state[k, 0]
-            _indirect_events(k0, k1, i, status, switch_index, mode)
-            _reduced_conditions(
-                k0, k1, i, dt, status, speed, release_index, variation, cur_r, cur_rel, coef
-            )
-            _check_lanes(k0, k1, i, y, limit, steps, status, stop)
-            _indirect_step_all(k0, k1, i, status, stop, y, ctrl, scratch)
-            _accumulate(
-                k0,
-                k1,
-                i,
-                status,
-                y,
-                u_cmd,
-                u_app,
-                q0,
-                final_start,
-                settle_start,
-                settle_thr2,
-                ring,
-                acc,
-                last_violation,
-                ring_slot,
-            )
-            if record:
-                _record(
-                    k0,
-                    k1,
-                    i,
-                    status,
-                    rec_f,
-                    rec_theta,
-                    rec_i,
-                    y,
-                    u_cmd,
-                    u_app,
-                    beta_nom,
-                    error,
-                    p,
-                    law,
-                    cur_r,
-                    cur_rel,
-                    mode,
-                    adapting,
-                )
-            _reduced_advance(k0, k1, status, u_app, noise, i + 1 - d0, coef, std, state)
+    lane_r = np.empty(n)
+    lane_rel = np.zeros(n, dtype=np.bool_)
+    table = np.empty((cur_r.size, SUB_CHUNK, 6))
+    for s0 in range(i0, i1, SUB_CHUNK):
+        s1 = min(i1, s0 + SUB_CHUNK)
+        _reduced_class_table(s0, s1, dt, c_speed, c_release, variation, cur_r, cur_rel, coef,
+                             table)
+        for k0 in range(0, n, LANE_BLOCK):
+            k1 = min(n, k0 + LANE_BLOCK)
+            for i in range(s0, s1):
+                j = i - s0
+                for k in range(k0, k1):
+                    y[k] = state[k, 0]
+                _indirect_events(k0, k1, i, status, switch_index, mode)
+                _check_lanes(k0, k1, i, y, limit, steps, status, stop)
+                _indirect_step_all(k0, k1, i, status, stop, y, ctrl, scratch)
+                _accumulate(k0, k1, i, status, y, u_cmd, u_app, q0, final_start, settle_start,
+                            settle_thr2, ring, acc, last_violation, ring_slot)
+                if record:
+                    _lane_conditions(k0, k1, status, cls, table[:, j, 4], table[:, j, 5],
+                                     lane_r, lane_rel)
+                    _record(k0, k1, i, status, rec_f, rec_theta, rec_i, y, u_cmd, u_app,
+                            beta_nom, error, p, law, lane_r, lane_rel, mode, adapting)
+                _reduced_advance(k0, k1, status, u_app, noise, i + 1 - d0, table, cls, j, std,
+                                 state)
 
 
 @njit(cache=True)
@@ -1362,103 +1219,36 @@ def run_full_indirect_chunk(
     rec: tuple,
 ) -> None:
     """Samples ``i0 <= i < i1`` of full-order lanes with the indirect adaptive GMV."""
-    status, stop, steps, limit, speed, release_index = lanes
-    variation, models, cur_r, cur_rel, gust_rms, w_std, mat_a, vec, scal, xs, gust, yp = plant
+    status, stop, steps, limit, _speed, _release = lanes
+    (c_speed, c_release, variation, models, cur_r, cur_rel, gust_rms, mat_a, vec, scal, w_std,
+     xs, gust, yp, cls, block_ptr, block_classes) = plant
     ratios, flutter_speed, grid_a, grid_b1, grid_d1, grid_c, grid_d2 = grids
     q0, final_start, settle_start, settle_thr2, ring, acc, last_violation, ring_slot = metrics
     rec_f, rec_theta, rec_i = rec
     mode, p, switch_index, beta_nom = ctrl[0], ctrl[6], ctrl[11], ctrl[12]
     n = status.size
     scratch = _indirect_scratch(n)
-    adapting, error, u_cmd, u_app, law = (
-        scratch[3],
-        scratch[5],
-        scratch[7],
-        scratch[8],
-        scratch[9],
-    )
+    adapting, error, u_cmd, u_app, law = scratch[3], scratch[5], scratch[7], scratch[8], scratch[9]
     pwork = np.empty(xs.shape[1])
-    for k0 in range(0, n, LANE_BLOCK):
+    lane_r = np.empty(n)
+    lane_rel = np.zeros(n, dtype=np.bool_)
+    for b in range(block_ptr.size - 1):
+        k0 = b * LANE_BLOCK
         k1 = min(n, k0 + LANE_BLOCK)
+        classes = block_classes[block_ptr[b]:block_ptr[b + 1]]
         for i in range(i0, i1):
+            _full_class_conditions(i, classes, dt, c_speed, c_release, variation, models, cur_r,
+                                   cur_rel, ratios, flutter_speed, grid_a, grid_b1, grid_d1,
+                                   grid_c, grid_d2, gust_rms, mat_a, vec, scal)
             _indirect_events(k0, k1, i, status, switch_index, mode)
-            _full_conditions(
-                k0,
-                k1,
-                i,
-                dt,
-                status,
-                speed,
-                release_index,
-                variation,
-                models,
-                cur_r,
-                cur_rel,
-                ratios,
-                flutter_speed,
-                grid_a,
-                grid_b1,
-                grid_d1,
-                grid_c,
-                grid_d2,
-                gust_rms,
-                mat_a,
-                vec,
-                scal,
-            )
             _check_lanes(k0, k1, i, yp, limit, steps, status, stop)
             _indirect_step_all(k0, k1, i, status, stop, yp, ctrl, scratch)
-            _accumulate(
-                k0,
-                k1,
-                i,
-                status,
-                yp,
-                u_cmd,
-                u_app,
-                q0,
-                final_start,
-                settle_start,
-                settle_thr2,
-                ring,
-                acc,
-                last_violation,
-                ring_slot,
-            )
+            _accumulate(k0, k1, i, status, yp, u_cmd, u_app, q0, final_start, settle_start,
+                        settle_thr2, ring, acc, last_violation, ring_slot)
             if record:
-                _record(
-                    k0,
-                    k1,
-                    i,
-                    status,
-                    rec_f,
-                    rec_theta,
-                    rec_i,
-                    yp,
-                    u_cmd,
-                    u_app,
-                    beta_nom,
-                    error,
-                    p,
-                    law,
-                    cur_r,
-                    cur_rel,
-                    mode,
-                    adapting,
-                )
-            _full_advance(
-                k0,
-                k1,
-                status,
-                u_app,
-                noise,
-                i + 1 - d0,
-                mat_a,
-                vec,
-                scal,
-                w_std,
-                xs,
-                gust,
-                yp,
-                pwork,
-            )
+                _lane_conditions(k0, k1, status, cls, cur_r, cur_rel, lane_r, lane_rel)
+                _record(k0, k1, i, status, rec_f, rec_theta, rec_i, yp, u_cmd, u_app, beta_nom,
+                        error, p, law, lane_r, lane_rel, mode, adapting)
+            _full_advance(k0, k1, status, u_app, noise, i + 1 - d0, mat_a, vec, scal, cls,
+                          w_std, xs, gust, yp, pwork)
+# fmt: on

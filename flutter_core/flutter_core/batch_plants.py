@@ -20,7 +20,7 @@ from typing import NamedTuple
 import numpy as np
 from numpy.typing import NDArray
 
-from .batch_kernels import RUNNING, full_order_matrices
+from .batch_kernels import LANE_BLOCK, RUNNING, full_order_matrices
 from .batch_noise import NoiseStreams
 from .batch_spec import LaneSpec
 from .errors import ConfigurationError
@@ -70,14 +70,23 @@ def lane_arrays(specs: Sequence[LaneSpec]) -> LaneArrays:
 
 
 class ReducedLanes(NamedTuple):
-    """Reduced-order plant lanes: ``coef[k] = (a1, a2, b0, b1)``, ``state[k] = (y, y1, u1, v1)``."""
+    """Reduced-order plant lanes, in the order of the kernels' ``plant`` tuple.
 
+    Per class (lanes that differ only in their seed): ``speed``, ``release_index``,
+    ``variation``, the current condition ``cur_r``, ``cur_rel`` and
+    ``coef[c] = (a1, a2, b0, b1)``. Per lane: ``std[k] = (sqrt(V~), sqrt(W~))``,
+    ``state[k] = (y, y1, u1, v1)`` and the lane's class ``cls[k]``.
+    """
+
+    speed: Array
+    release_index: NDArray[np.int64]
     variation: Array
     cur_r: Array
     cur_rel: NDArray[np.bool_]
     coef: Array
     std: Array
     state: Array
+    cls: NDArray[np.int64]
 
 
 def _variation3(variation: float | ParameterVariation) -> tuple[float, float, float]:
@@ -134,18 +143,27 @@ def reduced_lanes(
     v0 = first_draw[:, 0] * std[:, 0]
     w0 = first_draw[:, 1] * std[:, 1]
     state = np.column_stack((w0, np.zeros(n), np.zeros(n), v0))
+    common = lane_arrays(specs)
     return ReducedLanes(
-        variation=variation[sel],
-        cur_r=cur_r[sel],
-        cur_rel=cur_rel[sel],
-        coef=coef[sel],
+        speed=common.speed,
+        release_index=common.release_index,
+        variation=variation,
+        cur_r=cur_r,
+        cur_rel=cur_rel,
+        coef=coef,
         std=std,
         state=np.ascontiguousarray(state),
+        cls=np.ascontiguousarray(sel, dtype=np.int64),
     )
 
 
 class FullOrderLanes(NamedTuple):
-    """Full-order plant lanes and the stacked model grids (see the kernels)."""
+    """Full-order plant lanes and the stacked model grids (see the kernels).
+
+    ``plant``: per class ``speed, release_index, variation, models, cur_r, cur_rel,
+    gust_rms, A, (B1, D1, C), (D2, phi_g, q_g)``; per lane ``w_std, x, gust, y, cls``; the
+    classes of each lane block ``block_ptr, block_classes``.
+    """
 
     plant: tuple[np.ndarray, ...]
     grids: tuple[np.ndarray, ...]
@@ -221,16 +239,43 @@ def full_order_lanes(
         )
         cur_r[k] = cond.speed_ratio
         cur_rel[k] = rel
-    sel = np.arange(n) if cls is None else cls
-    variation, models, cur_r, cur_rel = variation[sel], models[sel], cur_r[sel], cur_rel[sel]
-    gust_rms, w_std, mat_a, vec, scal = gust_rms[sel], w_std[sel], mat_a[sel], vec[sel], scal[sel]
+    sel = np.ascontiguousarray(np.arange(n) if cls is None else cls, dtype=np.int64)
+    lane_w_std = w_std[sel]
     x = np.zeros((sel.size, nx))
-    gust = gust_rms * first_draw[:, 0]
+    gust = gust_rms[sel] * first_draw[:, 0]
     # y_0 = C x_0 + D2 g_0 + w_0 with x_0 = 0, so C x_0 = 0 (FullOrderPlant._measure).
-    y = 0.0 + scal[:, 0] * gust + w_std * first_draw[:, 1]
-    plant = (variation, models, cur_r, cur_rel, gust_rms, w_std, mat_a, vec, scal, x, gust, y)
+    y = 0.0 + scal[sel, 0] * gust + lane_w_std * first_draw[:, 1]
+    common = lane_arrays(specs)
+    plant = (
+        common.speed,
+        common.release_index,
+        variation,
+        models,
+        cur_r,
+        cur_rel,
+        gust_rms,
+        mat_a,
+        vec,
+        scal,
+        lane_w_std,
+        x,
+        gust,
+        y,
+        sel,
+        *_block_classes(sel),
+    )
     grids = (ratios, flutter_speed, grid_a, grid_b1, grid_d1, grid_c, grid_d2)
     return FullOrderLanes(plant, grids)
+
+
+def _block_classes(cls: NDArray[np.int64]) -> tuple[NDArray[np.int64], NDArray[np.int64]]:
+    """The classes present in each lane block (CSR: ``classes[ptr[b]:ptr[b + 1]]``)."""
+    ptr = [0]
+    classes: list[int] = []
+    for k0 in range(0, cls.size, LANE_BLOCK):
+        classes.extend(sorted(set(cls[k0 : k0 + LANE_BLOCK].tolist())))
+        ptr.append(len(classes))
+    return np.array(ptr, dtype=np.int64), np.array(classes, dtype=np.int64)
 
 
 def _float_variation(variation: float | ParameterVariation) -> float:
