@@ -20,7 +20,9 @@ from __future__ import annotations
 from collections.abc import Sequence
 
 import numpy as np
-from numba import njit
+from llvmlite import ir
+from numba import njit, types
+from numba.extending import intrinsic
 from numba.np.random import _constants as _zig
 from numpy.random import PCG64
 from numpy.typing import NDArray
@@ -29,10 +31,8 @@ from .batch_kernels import RUNNING
 
 __all__ = ["NoiseStreams", "fill_standard_normal", "pcg64_states"]
 
-_M32 = np.uint64(0xFFFFFFFF)
 _MULT_HI = np.uint64(0x2360ED051FC65DA4)
 _MULT_LO = np.uint64(0x4385DF649FCCF645)
-_S32 = np.uint64(32)
 _S58 = np.uint64(58)
 _S63 = np.uint64(63)
 _S11 = np.uint64(11)
@@ -60,14 +60,18 @@ def pcg64_states(seeds: Sequence[int]) -> NDArray[np.uint64]:
     return out
 
 
-@njit(cache=True, inline="always")
-def _mulhi(a: np.uint64, b: np.uint64) -> np.uint64:
-    """High 64 bits of the 128-bit product ``a * b``."""
-    a0, a1 = a & _M32, a >> _S32
-    b0, b1 = b & _M32, b >> _S32
-    p00, p01, p10, p11 = a0 * b0, a0 * b1, a1 * b0, a1 * b1
-    mid = (p00 >> _S32) + (p01 & _M32) + (p10 & _M32)
-    return p11 + (p01 >> _S32) + (p10 >> _S32) + (mid >> _S32)
+@intrinsic
+def _mulhi(typingctx: object, a: types.Type, b: types.Type) -> tuple | None:
+    """High 64 bits of the 128-bit product ``a * b`` of two uint64 (one LLVM i128 multiply)."""
+    if a != types.uint64 or b != types.uint64:
+        return None
+
+    def codegen(context: object, builder: ir.IRBuilder, signature: object, args: list) -> object:
+        wide = ir.IntType(128)
+        prod = builder.mul(builder.zext(args[0], wide), builder.zext(args[1], wide))
+        return builder.trunc(builder.lshr(prod, ir.Constant(wide, 64)), ir.IntType(64))
+
+    return types.uint64(types.uint64, types.uint64), codegen
 
 
 @njit(cache=True, inline="always")
