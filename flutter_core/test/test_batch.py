@@ -26,8 +26,8 @@ from flutter_core.simulation import PaperCase, run_scenario
 
 #: Normwise relative difference allowed between a batch lane and its scalar run over a whole
 #: run (round-off of the BLAS products in the scalar classes, grown by the loop; measured:
-#: at most 8e-11 on the reduced plant and 2e-8 on the full-order plant over 60 s, see
-#: docs/batch-simulator.md).
+#: at most 2e-10 on the reduced plant over 54 lanes of 60 s and 1.2e-11 on full-order
+#: configuration 1, see docs/batch-simulator.md).
 TOLERANCE = 1e-6
 #: A lane that diverges amplifies round-off with the flutter mode up to the 10 g limit.
 DIVERGING_TOLERANCE = 1e-4
