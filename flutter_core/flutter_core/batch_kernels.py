@@ -960,7 +960,7 @@ def run_reduced_str_chunk(
     u_app = np.zeros(n)
     law = np.empty((n, 4))
     work = np.empty((2, 4, 4))
-    y = np.empty(n)
+    y = state[:, 0]  # y_t of every lane (the plant's state; advanced last in a sample)
     lane_r = np.empty(n)
     lane_rel = np.zeros(n, dtype=np.bool_)
     table = np.empty((cur_r.size, SUB_CHUNK, 6))
@@ -972,8 +972,6 @@ def run_reduced_str_chunk(
             k1 = min(n, k0 + LANE_BLOCK)
             for i in range(s0, s1):
                 j = i - s0
-                for k in range(k0, k1):
-                    y[k] = state[k, 0]
                 _str_events(k0, k1, i, status, switch_index, release_signal, mode, release_step)
                 _check_lanes(k0, k1, i, y, limit, steps, status, stop)
                 _str_regressor(k0, k1, status, y, mode, index, hist, release_step, par, x,
@@ -1175,7 +1173,7 @@ def run_reduced_indirect_chunk(
     n = status.size
     scratch = _indirect_scratch(n)
     adapting, error, u_cmd, u_app, law = scratch[3], scratch[5], scratch[7], scratch[8], scratch[9]
-    y = np.empty(n)
+    y = state[:, 0]  # y_t of every lane (the plant's state; advanced last in a sample)
     lane_r = np.empty(n)
     lane_rel = np.zeros(n, dtype=np.bool_)
     table = np.empty((cur_r.size, SUB_CHUNK, 6))
@@ -1187,8 +1185,6 @@ def run_reduced_indirect_chunk(
             k1 = min(n, k0 + LANE_BLOCK)
             for i in range(s0, s1):
                 j = i - s0
-                for k in range(k0, k1):
-                    y[k] = state[k, 0]
                 _indirect_events(k0, k1, i, status, switch_index, mode)
                 _check_lanes(k0, k1, i, y, limit, steps, status, stop)
                 _indirect_step_all(k0, k1, i, status, stop, y, ctrl, scratch)
