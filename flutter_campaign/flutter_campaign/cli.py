@@ -6,26 +6,32 @@
     campaign run CAMPAIGN.yaml [--out DIR] [--workers N] [--chunk N]
                                [--scheduler ADDRESS] [--dashboard-address ADDR]
                                [--no-progress] [--extend]
+    campaign report RESULTS_DIR --out DIR [--threshold P] [--bins NAME=EDGES|qN ...]
+                               [--axis NAME ...] [--heatmap X[,Y]]
 
 ``run`` starts an embedded Dask cluster (``--workers`` processes, one thread each) unless
 ``--scheduler`` names a running one. Rows go to ``--out`` (default
 ``campaign_results/<name>``); running the same command again resumes: ids already written are
 skipped. Exit status: 0 done, 1 runtime failure, 2 invalid campaign file or arguments, 130
-interrupted (the rows written so far are kept).
+interrupted (the rows written so far are kept). ``report`` writes the envelope report of a
+results directory (:mod:`.envelope`, :mod:`.envelope_report`): exit 1 if it holds no rows.
 """
 
 from __future__ import annotations
 
 import argparse
+import json
 import os
 import sys
 from pathlib import Path
 
 from . import simulate
 from .engine import DEFAULT_CHUNK, dashboard_status, open_client, run_campaign
+from .envelope import DEFAULT_THRESHOLD, Binning, compute_envelope
+from .envelope_report import write_report
 from .errors import CampaignError, CampaignFileError
 from .spec import Campaign, Expansion, load_campaign
-from .store import ResultStore, StoreIdentity
+from .store import MANIFEST, ResultStore, StoreIdentity, read_results
 
 __all__ = ["main"]
 
@@ -61,6 +67,7 @@ def _parser() -> argparse.ArgumentParser:
         action="store_true",
         help="accept a results directory of this campaign with another set of points",
     )
+    _add_report(sub)
     return p
 
 
@@ -118,9 +125,74 @@ def _run(args: argparse.Namespace, campaign: Campaign, expansion: Expansion) -> 
     return 0
 
 
+def _bins(text: str) -> tuple[str, Binning]:
+    name, sep, spec = text.partition("=")
+    if not sep:
+        raise argparse.ArgumentTypeError(f"expected NAME=EDGES or NAME=qN, got {text!r}")
+    try:
+        return name.strip(), Binning.parse(spec)
+    except CampaignError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from exc
+
+
+def _add_report(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
+    report = sub.add_parser("report", help="envelope report (figures, markdown) of results")
+    report.add_argument("results", type=Path, help="results directory (Parquet parts)")
+    report.add_argument("--out", type=Path, required=True, help="report directory")
+    report.add_argument(
+        "--threshold",
+        type=float,
+        default=DEFAULT_THRESHOLD,
+        help="P(stable) below which a level fails [%(default)s]",
+    )
+    report.add_argument(
+        "--bins",
+        type=_bins,
+        action="append",
+        default=[],
+        metavar="NAME=EDGES|qN",
+        help="bin a factor: edges 0.8,1,1.2 or N quantile bins (repeatable)",
+    )
+    report.add_argument(
+        "--axis", action="append", default=[], help="also a boundary along this factor"
+    )
+    report.add_argument("--heatmap", metavar="X[,Y]", help="heatmap factors (columns, rows)")
+    report.set_defaults(handler=_report)
+
+
+def _report(args: argparse.Namespace) -> int:
+    try:
+        rows = read_results(args.results)
+        if not rows.num_rows:
+            print(f"campaign: no result rows in {args.results}", file=sys.stderr)
+            return 1
+        envelope = compute_envelope(
+            rows,
+            threshold=args.threshold,
+            bins=dict(args.bins),
+            axes=args.axis,
+            heatmap=args.heatmap.split(",") if args.heatmap else (),
+        )
+        manifest = args.results / MANIFEST
+        name = json.loads(manifest.read_text())["campaign"] if manifest.exists() else None
+        files = write_report(
+            envelope, args.out, title=name or args.results.name, source=f" ({args.results})"
+        )
+    except CampaignError as exc:  # ValueError ones (options) are the user's: exit 2
+        print(f"campaign: {exc}", file=sys.stderr)
+        return 2 if isinstance(exc, ValueError) else 1
+    except (OSError, ValueError) as exc:
+        print(f"campaign: {args.results}: {exc}", file=sys.stderr)
+        return 1
+    print(f"report: {files.markdown} ({len(files.figures)} figures)")
+    return 0
+
+
 def main(argv: list[str] | None = None) -> int:
     """Entry point of the ``campaign`` console script."""
     args = _parser().parse_args(argv)
+    if getattr(args, "handler", None) is not None:
+        return int(args.handler(args))
     try:
         campaign = load_campaign(args.campaign)
         expansion = campaign.expand()
