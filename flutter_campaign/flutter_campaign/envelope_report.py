@@ -187,9 +187,7 @@ def heatmap_figure(study: StudyEnvelope, *, threshold: float) -> Figure | None:
 
 
 def _stability_cmap() -> Colormap:
-    cmap = colormaps["RdYlGn"].copy()
-    cmap.set_bad("0.85")
-    return cmap
+    return colormaps["RdYlGn"].with_extremes(bad="0.85")
 
 
 def curve_figure(
