@@ -242,6 +242,11 @@ def test_fixed_bin_edges_count_what_falls_outside() -> None:
     p = [c.get("fixed_gain").p for c in study.cells]
     assert p == [1.0, 1.0, 0.0]
     assert study.boundaries[0].first_below.label == "[1.1, 1.2]"
+    on_edges = table(*(runs("adaptive", 1, 1, speed_ratio=v, study="e") for v in (1.0, 1.1, 1.2)))
+    edges = compute_envelope(on_edges, bins={"speed_ratio": Binning(edges=(1.0, 1.1, 1.2))})
+    study = edges.study("e")
+    assert study.outside_bins == {}  # 1.2 is in the last bin, which is closed
+    assert [c.get("adaptive").n for c in study.cells] == [1, 2]
     q = compute_envelope(_sampled_rows(), bins={"speed_ratio": Binning.parse("q3")})
     assert len(q.study("lhs").factors[0].levels) == 3
 
@@ -289,7 +294,7 @@ def test_cost_quantiles_are_over_the_stable_runs_with_a_value() -> None:
 def test_full_order_cost_is_rms_y_over_the_paired_lqg_run() -> None:
     fo = {"plant": "full_order", "configuration": 1, "speed_ratio": 1.1, "study": "fo"}
     rows = table(
-        runs("lqg", 3, 4, rms_y=0.002, **fo),  # seed 3: the reference is unstable
+        runs("lqg", 2, 4, rms_y=0.002, **fo),  # seed 2 diverges, seed 3 grows: no reference
         runs("fixed_gain", 4, 4, rms_y=0.006, **fo),
         runs("adaptive", 4, 4, rms_y=0.004, **fo),
         runs("adaptive", 1, 1, seed0=9, rms_y=0.004, **fo),  # no lqg run with seed 9
@@ -299,10 +304,10 @@ def test_full_order_cost_is_rms_y_over_the_paired_lqg_run() -> None:
     assert study.cost_quantity == LQG_RATIO
     by = {c.controller: c for c in study.costs}
     assert set(by) == {"fixed_gain", "adaptive"}  # the reference is not its own cost
-    np.testing.assert_allclose(by["fixed_gain"].values, [3.0, 3.0, 3.0])
-    assert by["fixed_gain"].left_out == 1
-    np.testing.assert_allclose(by["adaptive"].values, [2.0, 2.0, 2.0])
-    assert by["adaptive"].left_out == 2
+    np.testing.assert_allclose(by["fixed_gain"].values, [3.0, 3.0])
+    assert by["fixed_gain"].left_out == 2
+    np.testing.assert_allclose(by["adaptive"].values, [2.0, 2.0])
+    assert by["adaptive"].left_out == 3
 
     alone = compute_envelope(table(runs("fixed_gain", 4, 4, **fo))).study("fo")
     assert alone.cost_quantity is None
