@@ -174,7 +174,8 @@ def _report(args: argparse.Namespace) -> int:
             heatmap=args.heatmap.split(",") if args.heatmap else (),
         )
         manifest = args.results / MANIFEST
-        name = json.loads(manifest.read_text())["campaign"] if manifest.exists() else None
+        about = json.loads(manifest.read_text()) if manifest.exists() else {}
+        name = about.get("campaign") if isinstance(about, dict) else None
         files = write_report(
             envelope, args.out, title=name or args.results.name, source=f" ({args.results})"
         )
