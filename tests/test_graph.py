@@ -324,7 +324,10 @@ def test_str_killed_mid_run_is_detected(
     )
     assert killed_at, 'the STR was not killed'
     assert not run.result.ok and any(f.startswith('str:') for f in run.result.failures)
-    assert run.result.exit_codes['plant'] == 0 and run.result.exit_codes['supervisor'] == 0
+    # Without its controller the wing at 1.3 Vf flutters: within the run's last 5 s it may reach
+    # the structural limit, and the plant then ends the run as diverged.
+    assert run.result.exit_codes['plant'] in (0, EXIT_DIVERGED)
+    assert run.result.exit_codes['supervisor'] == 0
     statuses = sorted(run.of('plant_status'), key=lambda s: s.sample_index)
     last = statuses[-1]
     assert last.holding_command and last.deadline_misses > 100, last
@@ -345,7 +348,14 @@ def test_str_killed_mid_run_is_detected(
         if e.action == SupervisorEvent.ACTION_CONTROLLER_BACK and e.sample_index > killed_sample
     ]
     assert not back, 'the supervisor reported a dead controller as back'
-    assert len(_y(run)) >= 700, 'the plant stopped sampling'
+    # The plant samples on without its controller: to the end of the run, or to the sample at
+    # which the fluttering wing crossed its structural limit.
+    diverged = [st for st in statuses if st.diverged]
+    if diverged:
+        assert len(_y(run)) == diverged[0].divergence_sample + 1
+        assert diverged[0].divergence_sample > killed_sample
+    else:
+        assert len(_y(run)) >= 700, 'the plant stopped sampling'
 
 
 @pytest.mark.timeout(120)
