@@ -27,12 +27,13 @@ from rclpy.node import Node
 from flutter_core.flight import FlightCondition, StoresConfiguration
 from flutter_core.models import DEFAULT_NOISE, innovation_model
 from flutter_core.plant import ReducedOrderPlant
-from flutter_msgs.msg import AileronCommand, ModalSensorSample, StrState
+from flutter_msgs.msg import AileronCommand, ModalSensorSample, StrState, SupervisorEvent
 from flutter_node_common.graph import (
     AILERON_COMMAND,
     DIAGNOSTICS_TOPIC,
     MODAL_SENSOR,
     STR_STATE,
+    SUPERVISOR_EVENTS,
     qos_for,
 )
 
@@ -48,17 +49,33 @@ COST_BOUND = 0.6
 #: and re-learns from the fallback theta (core test: 2.47 against 1.02).
 FALLBACK_COST_BOUND = 2.0
 
-STR_EXE = (
-    Path(__file__).resolve().parents[1]
-    / 'ros2_ws/install/flutter_str_node/lib/flutter_str_node/str'
-)
+INSTALL = Path(__file__).resolve().parents[1] / 'ros2_ws/install'
+STR_EXE = INSTALL / 'flutter_str_node/lib/flutter_str_node/str'
+SUPERVISOR_EXE = INSTALL / 'flutter_supervisor/lib/flutter_supervisor/supervisor'
 
 
-def _drive(ros_domain: int, ros_env: dict, spike: float | None, params: dict[str, Any]) -> dict:
+def _drive(
+    ros_domain: int,
+    ros_env: dict,
+    spike: float | None,
+    params: dict[str, Any],
+    *,
+    with_supervisor: bool = False,
+) -> dict:
     args = [str(STR_EXE), '--ros-args', '-p', 'mode:=adaptive']
     for name, value in params.items():
         args += ['-p', f'{name}:={value}']
     proc = subprocess.Popen(args, env=ros_env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT)
+    supervisor = (
+        subprocess.Popen(
+            [str(SUPERVISOR_EXE), '--ros-args', '-p', 'adaptive_onset_speed_ratio:=0.0'],
+            env=ros_env,
+            stdout=subprocess.DEVNULL,
+            stderr=subprocess.DEVNULL,
+        )
+        if with_supervisor
+        else None
+    )
     context = Context()
     rclpy.init(context=context, domain_id=ros_domain)
     node = Node('outlier_plant', context=context)
@@ -75,6 +92,10 @@ def _drive(ros_domain: int, ros_env: dict, spike: float | None, params: dict[str
         qos_for(AILERON_COMMAND),
     )
     node.create_subscription(StrState, STR_STATE.name, states.append, qos_for(STR_STATE))
+    events: list[SupervisorEvent] = []
+    node.create_subscription(
+        SupervisorEvent, SUPERVISOR_EVENTS.name, events.append, qos_for(SUPERVISOR_EVENTS)
+    )
     node.create_subscription(
         DiagnosticArray, DIAGNOSTICS_TOPIC.name, diagnostics.append, qos_for(DIAGNOSTICS_TOPIC)
     )
@@ -86,7 +107,10 @@ def _drive(ros_domain: int, ros_env: dict, spike: float | None, params: dict[str
     u = np.full(n, math.nan)
     try:
         deadline = time.monotonic() + 30.0
-        while pub.get_subscription_count() < 1 or node.count_publishers(AILERON_COMMAND.name) < 1:
+        readers = 2 if with_supervisor else 1
+        while pub.get_subscription_count() < readers or (
+            node.count_publishers(AILERON_COMMAND.name) < 1
+        ):
             assert time.monotonic() < deadline, 'the STR node did not appear'
             executor.spin_once(timeout_sec=0.05)
         time.sleep(0.5)  # the command writer matches our reader
@@ -103,6 +127,9 @@ def _drive(ros_domain: int, ros_env: dict, spike: float | None, params: dict[str
         for _ in range(50):  # the last states and diagnostics
             executor.spin_once(timeout_sec=0.02)
     finally:
+        if supervisor is not None:
+            supervisor.terminate()
+            supervisor.wait(timeout=15)
         proc.terminate()
         log = proc.communicate(timeout=15)[0].decode(errors='replace')
         executor.shutdown()
@@ -115,6 +142,7 @@ def _drive(ros_domain: int, ros_env: dict, spike: float | None, params: dict[str
         'commands': commands,
         'states': states,
         'diagnostics': diagnostics,
+        'events': events,
         'cost': float(np.mean(window**2) / xi),
         'peak_y': float(np.max(np.abs(y[SPIKE_AT:]))),
         'log': log,
@@ -167,10 +195,13 @@ def test_fallback_is_reported_when_only_the_health_monitor_stands(
     """Gate and robust update off: 1e30 wrecks the estimate, the monitor falls back, says so."""
     bare = {'y_limit': 0.0, 'rate_limit': 0.0, 'huber_k': 0.0, 'reject_k': 0.0}
     clean = _drive(ros_domain, ros_env, None, bare)
-    run = _drive(ros_domain, ros_env, 1e30, bare)
+    run = _drive(ros_domain, ros_env, 1e30, bare, with_supervisor=True)
     _assert_answered_and_bounded(run)
     assert run['peak_y'] < 0.5
     assert run['cost'] <= clean['cost'] + FALLBACK_COST_BOUND
     assert _fallback_reported(run)
     assert any(c.fallback for c in run['commands'].values())
     assert 'health monitor: ' in run['log']
+    # ... and the supervisor relays it (SupervisorEvent), as the flight-management side would.
+    actions = [e.action for e in run['events']]
+    assert SupervisorEvent.ACTION_STR_FALLBACK in actions, actions
