@@ -15,7 +15,7 @@ import numpy as np
 import pytest
 from graph_harness import GraphRun, run_graph
 from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
-from rcl_interfaces.srv import SetParameters
+from rcl_interfaces.srv import GetParameters, SetParameters
 from ros_isolation import isolated_env, next_domain_id
 
 from flutter_bringup.scenario import find_scenario, load_scenario
@@ -161,14 +161,39 @@ def test_stores_release_starts_beta_schedule(
 def test_ramp_switches_to_adaptive_at_flutter_speed(
     ros_domain: int, ros_env: dict, tmp_path: Path
 ) -> None:
+    mode_parameter: list[str] = []
+
+    def ask_mode(nodes: dict[str, NodeProcess], node: Node, seen: dict) -> None:
+        """Once the STR commands in ADAPTIVE (switched by service), read its mode parameter."""
+
+        def worker() -> None:
+            deadline = time.monotonic() + 60.0
+            while time.monotonic() < deadline and not any(
+                c.mode == AileronCommand.MODE_ADAPTIVE for c in seen.get('aileron_command', [])
+            ):
+                time.sleep(0.02)
+            client = node.create_client(GetParameters, '/flutter/str/get_parameters')
+            if not client.wait_for_service(timeout_sec=10.0):
+                return
+            future = client.call_async(GetParameters.Request(names=['mode']))
+            while not future.done() and time.monotonic() < deadline:
+                time.sleep(0.01)
+            if future.done():
+                mode_parameter.append(future.result().values[0].string_value)
+
+        threading.Thread(target=worker, daemon=True).start()
+
     run = run_graph(
         'speed_ramp',
         domain_id=ros_domain,
         env=ros_env,
         output_root=tmp_path,
+        on_started=ask_mode,
         overrides={'duration': 14.0},
     )
     assert run.result.ok, run.result.failures
+    # The supervisor switched the STR by service: the mode parameter must say so too.
+    assert mode_parameter == ['adaptive'], mode_parameter
     commands = sorted(run.of('aileron_command'), key=lambda c: c.sample_sequence)
     adaptive = [c.sample_sequence for c in commands if c.mode == AileronCommand.MODE_ADAPTIVE]
     assert adaptive, 'never switched to adaptive'
@@ -299,7 +324,10 @@ def test_str_killed_mid_run_is_detected(
     )
     assert killed_at, 'the STR was not killed'
     assert not run.result.ok and any(f.startswith('str:') for f in run.result.failures)
-    assert run.result.exit_codes['plant'] == 0 and run.result.exit_codes['supervisor'] == 0
+    # Without its controller the wing at 1.3 Vf flutters: within the run's last 5 s it may reach
+    # the structural limit, and the plant then ends the run as diverged.
+    assert run.result.exit_codes['plant'] in (0, EXIT_DIVERGED)
+    assert run.result.exit_codes['supervisor'] == 0
     statuses = sorted(run.of('plant_status'), key=lambda s: s.sample_index)
     last = statuses[-1]
     assert last.holding_command and last.deadline_misses > 100, last
@@ -320,7 +348,14 @@ def test_str_killed_mid_run_is_detected(
         if e.action == SupervisorEvent.ACTION_CONTROLLER_BACK and e.sample_index > killed_sample
     ]
     assert not back, 'the supervisor reported a dead controller as back'
-    assert len(_y(run)) >= 700, 'the plant stopped sampling'
+    # The plant samples on without its controller: to the end of the run, or to the sample at
+    # which the fluttering wing crossed its structural limit.
+    diverged = [st for st in statuses if st.diverged]
+    if diverged:
+        assert len(_y(run)) == diverged[0].divergence_sample + 1
+        assert diverged[0].divergence_sample > killed_sample
+    else:
+        assert len(_y(run)) >= 700, 'the plant stopped sampling'
 
 
 @pytest.mark.timeout(120)

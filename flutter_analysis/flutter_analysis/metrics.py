@@ -41,8 +41,9 @@ import numpy as np
 from flutter_core.errors import FlutterCoreError
 from flutter_core.gmv import GmvDesign
 from flutter_core.models import ArmaxModel, NoiseIntensities, innovation_model
+from flutter_core.selftuner import ControllerMode
 
-from .bagdata import MODE_NAMES
+from .bagdata import MODE_LABELS
 from .errors import AnalysisError
 from .strparams import config_from_parameters
 
@@ -63,7 +64,7 @@ __all__ = [
     'sensor_verdict',
 ]
 
-ADAPTIVE = 2
+ADAPTIVE = ControllerMode.ADAPTIVE.value
 
 
 #: ``|y|`` beyond which a run without the plant's own verdict counts as diverged [g]: the
@@ -204,6 +205,8 @@ class Metrics:
     convergence: tuple[ConvergenceMetrics, ...] = ()
     events: tuple[dict[str, Any], ...] = field(default=())
     verdict: Verdict = Verdict(diverged=False)
+    gated_samples: int = 0
+    str_fallbacks: int = 0
 
     def to_dict(self) -> dict[str, Any]:
         """Plain dict; non-finite floats become ``None`` (JSON has no NaN/inf)."""
@@ -231,7 +234,9 @@ class Metrics:
             f'saturated {_f(self.saturated_percent, 2)} % (limit +/-{self.actuator_limit:g} rad)'
             + mark,
             f'- deadline misses {self.deadline_misses}, late commands {self.late_commands}, '
-            f'samples dropped by the STR {self.rejected_samples}, '
+            f'samples dropped by the STR (duplicates) {self.rejected_samples}, '
+            f'gated by its plausibility gate {self.gated_samples}, '
+            f'health-monitor fallbacks {self.str_fallbacks}, '
             f'sensor samples missing from the bag {self.missing_samples} '
             f'in {self.sequence_gaps} gap(s)',
         ]
@@ -483,7 +488,7 @@ def compute_metrics(
                 stop_sample=int(data.sample[r1 - 1]) + 1,
                 t_start=float(data.t[r0]),
                 t_stop=float(data.t[r1 - 1] + dt),
-                mode=_label(data.mode[sl], MODE_NAMES),
+                mode=_label(data.mode[sl], MODE_LABELS),
                 stores=_label(data.stores[sl], {0: 'carried', 1: 'released'}),
                 speed_ratio_min=float(speed.min()) if speed.size else math.nan,
                 speed_ratio_max=float(speed.max()) if speed.size else math.nan,
@@ -521,7 +526,7 @@ def compute_metrics(
 
     convergence: list[ConvergenceMetrics] = []
     for p in phases:
-        if p.mode != MODE_NAMES[ADAPTIVE]:
+        if p.mode != MODE_LABELS[ADAPTIVE]:
             continue
         r0, r1 = data.row(p.start_sample), data.row(p.stop_sample - 1) + 1
         th = data.theta[r0:r1]
@@ -564,6 +569,8 @@ def compute_metrics(
         deadline_misses=data.deadline_misses,
         late_commands=data.late_commands,
         rejected_samples=data.rejected_samples,
+        gated_samples=data.gated_samples,
+        str_fallbacks=data.str_fallbacks,
         missing_samples=sum(g.count for g in data.sequence_gaps),
         sequence_gaps=len(data.sequence_gaps),
         phases=tuple(phases),

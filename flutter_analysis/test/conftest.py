@@ -1,6 +1,7 @@
 """Fixtures of the flutter_analysis tests: synthetic runs written as real run folders.
 
-Also makes ``flutter_analysis``, ``flutter_core`` and ``flutter_recorder`` importable when
+Also makes ``flutter_analysis``, ``flutter_core``, ``flutter_recorder`` and the rclpy-free
+modules of ``flutter_plant_node`` and ``flutter_supervisor`` (synth) importable when
 they are not installed (plain pytest runs from the repository root, where the ament package
 *directories* would otherwise resolve as empty namespace packages).
 """
@@ -25,7 +26,13 @@ def _importable(name: str) -> bool:
     return getattr(module, '__file__', None) is not None
 
 
-for _package in ('flutter_analysis', 'flutter_core', 'flutter_recorder'):
+for _package in (
+    'flutter_analysis',
+    'flutter_core',
+    'flutter_recorder',
+    'flutter_plant_node',
+    'flutter_supervisor',
+):
     if not _importable(_package):
         sys.modules.pop(_package, None)
         sys.path.insert(0, str(_REPO / _package))
@@ -106,6 +113,7 @@ def faulty_run(tmp_path_factory: pytest.TempPathFactory, store: Typestore) -> Ru
         steps=1200,
         seed=SEED,
         initial_mode=ControllerMode.ADAPTIVE,
-        nan_samples=frozenset({300, 301, 800}),
+        nan_samples=frozenset({300, 301}),  # gated by the STR and answered
+        unanswered_samples=frozenset({800}),  # never reaches the STR: a deadline miss
     )
     return _write(tmp_path_factory, 'faulty', sim, store)
