@@ -6,6 +6,9 @@
     campaign run CAMPAIGN.yaml [--out DIR] [--workers N] [--chunk N]
                                [--scheduler ADDRESS] [--dashboard-address ADDR]
                                [--no-progress] [--extend]
+    campaign worst SEARCH.yaml [--check] [--out DIR] [--workers N] [--chunk N]
+                               [--scheduler ADDRESS] [--dashboard-address ADDR]
+                               [--no-monte-carlo] [--figure PNG]
 
 ``run`` starts an embedded Dask cluster (``--workers`` processes, one thread each) unless
 ``--scheduler`` names a running one. Rows go to ``--out`` (default
@@ -17,11 +20,12 @@ interrupted (the rows written so far are kept).
 from __future__ import annotations
 
 import argparse
+import contextlib
 import os
 import sys
 from pathlib import Path
 
-from . import simulate
+from . import simulate, worst_case
 from .engine import DEFAULT_CHUNK, dashboard_status, open_client, run_campaign
 from .errors import CampaignError, CampaignFileError
 from .spec import Campaign, Expansion, load_campaign
@@ -61,6 +65,7 @@ def _parser() -> argparse.ArgumentParser:
         action="store_true",
         help="accept a results directory of this campaign with another set of points",
     )
+    _add_worst(sub)
     return p
 
 
@@ -118,9 +123,126 @@ def _run(args: argparse.Namespace, campaign: Campaign, expansion: Expansion) -> 
     return 0
 
 
+def _add_worst(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
+    w = sub.add_parser(
+        "worst",
+        help="worst-case search over a box of factors (differential evolution), "
+        "compared with Monte Carlo at the same number of simulations",
+    )
+    w.add_argument("search", type=Path)
+    w.add_argument("--check", action="store_true", help="validate and show the plan only")
+    w.add_argument("--out", type=Path, help="results directory [campaign_results/worst/<name>]")
+    w.add_argument(
+        "--workers",
+        type=int,
+        default=os.cpu_count() or 1,
+        help="embedded cluster: worker processes; 0: in this process [%(default)s]",
+    )
+    w.add_argument("--chunk", type=int, help="points per task [a quarter batch per worker]")
+    w.add_argument(
+        "--scheduler", metavar="ADDRESS", help="join a running Dask scheduler (tcp://host:8786)"
+    )
+    w.add_argument(
+        "--dashboard-address",
+        default=":8787",
+        help="embedded cluster: dashboard address, 'none' for none [%(default)s]",
+    )
+    w.add_argument("--no-monte-carlo", action="store_true", help="skip the Monte Carlo comparison")
+    w.add_argument("--figure", type=Path, help="also draw best-so-far vs simulations (PNG)")
+    w.set_defaults(handler=_worst)
+
+
+def _worst_plan(search: worst_case.WorstCaseSearch) -> str:
+    s = search
+    per_gen = s.population * len(s.seeds)
+    box = ", ".join(
+        f"{d.name} {list(d.values)}"
+        if d.categorical
+        else f"{d.name} [{d.low:g}, {d.high:g}]" + (" log" if d.scale == "log" else "")
+        for d in s.box
+    )
+    return "\n".join(
+        [
+            f"search {s.name}: {s.controller} on the {s.plant} plant, {s.duration:g} s runs; "
+            f"criterion {s.criterion} ({s.aggregate} over seeds {list(s.seeds)})",
+            f"  box: {box}",
+            f"  DE: {s.population} candidates x {len(s.seeds)} seeds = {per_gen} runs per "
+            f"engine call; 1 + {s.generations} generations = at most "
+            f"{per_gen * (s.generations + 1)} of the budget {s.budget} "
+            f"(popsize {s.de.popsize}, seed {s.de.seed})",
+            "  Monte Carlo: "
+            + (
+                "none"
+                if s.monte_carlo is None
+                else f"{s.monte_carlo.method}, seed {s.monte_carlo.seed}, as many runs as DE"
+            ),
+        ]
+    )
+
+
+def _worst_line(result: worst_case.SearchResult, box: tuple[worst_case.Dimension, ...]) -> str:
+    args = ", ".join(f"{d.name}={result.factors[d.name]!r}" for d in box)
+    return (
+        f"{result.method}: worst {result.criterion} = {result.value:.6g} at {{{args}}}; "
+        f"{result.simulations} simulations in {len(result.batch_sizes)} engine calls, "
+        f"{result.seconds:.1f} s ({result.detail})"
+    )
+
+
+def _worst(args: argparse.Namespace) -> int:
+    """``campaign worst``: run a search file (exit status as ``run``)."""
+    try:
+        search = worst_case.load_search(args.search)
+        print(_worst_plan(search), flush=True)
+        if args.check:
+            return 0
+        if (args.chunk is not None and args.chunk < 1) or args.workers < 0:
+            print("campaign: --chunk must be >= 1 and --workers >= 0", file=sys.stderr)
+            return 2
+        dashboard = None if args.dashboard_address.lower() == "none" else args.dashboard_address
+        in_process = args.workers == 0 and args.scheduler is None
+        cluster = (
+            contextlib.nullcontext(None)
+            if in_process
+            else open_client(
+                scheduler=args.scheduler, workers=args.workers, dashboard_address=dashboard
+            )
+        )
+        with cluster as client:
+            if client is None:
+                print("engine: in this process", flush=True)
+            else:
+                where = args.scheduler or "embedded cluster"
+                print(f"cluster: {where}, {len(client.nthreads())} workers", flush=True)
+                print(dashboard_status(client), flush=True)
+            comparison = worst_case.compare(
+                search, client=client, chunk=args.chunk, monte_carlo=not args.no_monte_carlo
+            )
+        for result in (comparison.de, comparison.mc):
+            if result is not None:
+                print(_worst_line(result, search.box))
+        out = args.out or Path("campaign_results") / "worst" / search.name
+        parquet, summary = worst_case.write_results(comparison, out)
+        print(f"written: {parquet}, {summary}")
+        if args.figure is not None:
+            print(f"figure: {worst_case.history_figure([comparison], args.figure)}")
+    except CampaignFileError as exc:
+        print(f"campaign: {exc}", file=sys.stderr)
+        return 2
+    except CampaignError as exc:
+        print(f"campaign: {exc}", file=sys.stderr)
+        return 1
+    except KeyboardInterrupt:
+        print("campaign: interrupted; nothing of this search is written", file=sys.stderr)
+        return 130
+    return 0
+
+
 def main(argv: list[str] | None = None) -> int:
     """Entry point of the ``campaign`` console script."""
     args = _parser().parse_args(argv)
+    if getattr(args, "handler", None) is not None:  # a subcommand with its own handler
+        return int(args.handler(args))
     try:
         campaign = load_campaign(args.campaign)
         expansion = campaign.expand()
