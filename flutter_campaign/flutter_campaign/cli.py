@@ -8,7 +8,7 @@
                                [--no-progress] [--extend]
     campaign worst SEARCH.yaml [--check] [--out DIR] [--workers N] [--chunk N]
                                [--scheduler ADDRESS] [--dashboard-address ADDR]
-                               [--no-monte-carlo] [--figure PNG]
+                               [--no-monte-carlo] [--figure PNG] [--confirm N]
 
 ``run`` starts an embedded Dask cluster (``--workers`` processes, one thread each) unless
 ``--scheduler`` names a running one. Rows go to ``--out`` (default
@@ -21,15 +21,20 @@ from __future__ import annotations
 
 import argparse
 import contextlib
+import dataclasses
 import os
 import sys
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from . import simulate, worst_case
 from .engine import DEFAULT_CHUNK, dashboard_status, open_client, run_campaign
 from .errors import CampaignError, CampaignFileError
 from .spec import Campaign, Expansion, load_campaign
 from .store import ResultStore, StoreIdentity
+
+if TYPE_CHECKING:
+    from distributed import Client
 
 __all__ = ["main"]
 
@@ -149,6 +154,13 @@ def _add_worst(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None
     )
     w.add_argument("--no-monte-carlo", action="store_true", help="skip the Monte Carlo comparison")
     w.add_argument("--figure", type=Path, help="also draw best-so-far vs simulations (PNG)")
+    w.add_argument(
+        "--confirm",
+        type=int,
+        default=0,
+        metavar="N",
+        help="re-run each method's worst case on N fresh seeds (after the search's) [0]",
+    )
     w.set_defaults(handler=_worst)
 
 
@@ -189,6 +201,27 @@ def _worst_line(result: worst_case.SearchResult, box: tuple[worst_case.Dimension
     )
 
 
+def _confirm(
+    comparison: worst_case.Comparison, n: int, client: Client | None
+) -> worst_case.Comparison:
+    search = comparison.search
+    first = max(search.seeds) + 1
+    seeds = range(first, first + n)
+    done = []
+    for result in (comparison.de, comparison.mc):
+        if result is None:
+            continue
+        c = worst_case.confirm(search, result.factors, seeds=seeds, client=client)
+        done.append((result.method, c))
+        print(
+            f"{result.method} worst case on seeds {first}-{first + n - 1}: {search.criterion} "
+            f"mean {c.mean:.6g} +/- {c.standard_error:.2g} (standard error), median "
+            f"{c.median:.6g}, worst {c.worst(larger_is_worse=search.larger_is_worse):.6g}",
+            flush=True,
+        )
+    return dataclasses.replace(comparison, confirmations=tuple(done))
+
+
 def _worst(args: argparse.Namespace) -> int:
     """``campaign worst``: run a search file (exit status as ``run``)."""
     try:
@@ -218,6 +251,8 @@ def _worst(args: argparse.Namespace) -> int:
             comparison = worst_case.compare(
                 search, client=client, chunk=args.chunk, monte_carlo=not args.no_monte_carlo
             )
+            if args.confirm > 0:
+                comparison = _confirm(comparison, args.confirm, client)
         for result in (comparison.de, comparison.mc):
             if result is not None:
                 print(_worst_line(result, search.box))
@@ -225,7 +260,8 @@ def _worst(args: argparse.Namespace) -> int:
         parquet, summary = worst_case.write_results(comparison, out)
         print(f"written: {parquet}, {summary}")
         if args.figure is not None:
-            print(f"figure: {worst_case.history_figure([comparison], args.figure)}")
+            panel = worst_case.HistoryPanel.of(comparison)
+            print(f"figure: {worst_case.history_figure([panel], args.figure)}")
     except CampaignFileError as exc:
         print(f"campaign: {exc}", file=sys.stderr)
         return 2

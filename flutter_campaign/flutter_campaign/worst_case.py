@@ -48,6 +48,7 @@ case over the factors of the box, with the noise treated as a fixed sample of re
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
 import os
@@ -93,12 +94,15 @@ __all__ = [
     "MARGIN_SCALE",
     "MC_METHODS",
     "Comparison",
+    "Confirmation",
     "DeSettings",
     "Dimension",
+    "HistoryPanel",
     "MonteCarloSettings",
     "SearchResult",
     "WorstCaseSearch",
     "compare",
+    "confirm",
     "history_figure",
     "load_search",
     "monte_carlo_worst_case",
@@ -941,6 +945,8 @@ class Comparison:
     search: WorstCaseSearch
     de: SearchResult
     mc: SearchResult | None
+    #: ``(method, Confirmation)`` of the methods' worst cases on fresh seeds (:func:`confirm`).
+    confirmations: tuple[tuple[str, Confirmation], ...] = ()
 
     def summary(self) -> dict[str, Any]:
         """JSON-ready summary of both methods."""
@@ -969,6 +975,9 @@ class Comparison:
             },
             "de": self.de.summary(s.box),
             "mc": None if self.mc is None else self.mc.summary(s.box),
+            "confirmations": {
+                m: c.summary(larger_is_worse=s.larger_is_worse) for m, c in self.confirmations
+            },
         }
 
 
@@ -986,6 +995,104 @@ def compare(
     if monte_carlo and search.monte_carlo is not None:
         mc = monte_carlo_worst_case(search, simulations=de.simulations, client=client, chunk=chunk)
     return Comparison(search, de, mc)
+
+
+@dataclass(frozen=True)
+class Confirmation:
+    """A worst case re-run on fresh seeds: its value without the search's selection bias.
+
+    The search reports the worst of many candidates, each judged on the same few seeds, so
+    its value is biased towards whatever those seeds made worst (the winner's curse). The
+    same factors on seeds the search never saw give an unbiased estimate.
+
+    Attributes
+    ----------
+    factors : dict
+        The candidate.
+    seeds : tuple of int
+        The fresh seeds.
+    duration : float
+        Of each run [s].
+    values : tuple of float
+        The criterion per seed.
+    """
+
+    factors: dict[str, Any]
+    seeds: tuple[int, ...]
+    duration: float
+    values: tuple[float, ...]
+
+    @property
+    def mean(self) -> float:
+        """Mean over the seeds (NaN left out)."""
+        return float(np.nanmean(self.values))
+
+    @property
+    def standard_error(self) -> float:
+        """Standard error of :attr:`mean` (inf values make it inf)."""
+        v = np.asarray(self.values, float)
+        v = v[~np.isnan(v)]
+        return float(np.std(v, ddof=1) / math.sqrt(v.size)) if v.size > 1 else math.nan
+
+    @property
+    def median(self) -> float:
+        """Median over the seeds."""
+        return float(np.nanmedian(self.values))
+
+    def worst(self, *, larger_is_worse: bool) -> float:
+        """The worst value over the seeds."""
+        return _combine(
+            np.asarray(self.values, float), aggregate="worst", larger_is_worse=larger_is_worse
+        )
+
+    def summary(self, *, larger_is_worse: bool) -> dict[str, Any]:
+        """JSON-ready: seeds, duration, mean, standard error, median, worst, values."""
+        return {
+            "seeds": [self.seeds[0], self.seeds[-1]],
+            "duration": self.duration,
+            "mean": _json_float(self.mean),
+            "standard_error": _json_float(self.standard_error),
+            "median": _json_float(self.median),
+            "worst": _json_float(self.worst(larger_is_worse=larger_is_worse)),
+            "values": [_json_float(v) for v in self.values],
+        }
+
+
+def confirm(
+    search: WorstCaseSearch,
+    factors: Mapping[str, Any],
+    *,
+    seeds: Sequence[int],
+    duration: float | None = None,
+    client: Client | None = None,
+) -> Confirmation:
+    """Run ``factors`` with ``seeds`` (fresh ones: not the search's) through the engine.
+
+    Parameters
+    ----------
+    search : WorstCaseSearch
+        Gives the plant, controller, criterion and the fixed factors.
+    factors : mapping
+        A candidate (e.g. :attr:`SearchResult.factors`).
+    seeds : sequence of int
+        The seeds.
+    duration : float, optional
+        Run length [s] (default: the search's); longer runs average ``J/J*`` over a longer
+        final window.
+    client : distributed.Client, optional
+        The cluster (``None``: this process).
+    """
+    if set(seeds) & set(search.seeds):
+        raise ValueError(f"confirmation seeds must be fresh; {sorted(search.seeds)} were searched")
+    confirming = dataclasses.replace(
+        search, seeds=tuple(seeds), duration=duration or search.duration
+    )
+    points = confirming.points(factors)
+    table = _evaluator(client, None)(points)
+    values = run_values(table, search.criterion)
+    return Confirmation(
+        dict(factors), tuple(seeds), confirming.duration, tuple(float(v) for v in values)
+    )
 
 
 def write_results(comparison: Comparison, directory: str | Path) -> tuple[Path, Path]:
@@ -1012,29 +1119,71 @@ def write_results(comparison: Comparison, directory: str | Path) -> tuple[Path, 
     return parquet, summary
 
 
-def history_figure(comparisons: Sequence[Comparison], path: str | Path) -> Path:
-    """Best-so-far criterion value against simulations used, DE and Monte Carlo, one panel
-    per comparison; saved to ``path`` (PNG)."""
+@dataclass(frozen=True)
+class HistoryPanel:
+    """The data of one panel of :func:`history_figure`: best-so-far curves of one search.
+
+    Attributes
+    ----------
+    title : str
+        The search's name.
+    ylabel : str
+        What is plotted (criterion, aggregate).
+    curves : tuple of (str, tuple of (int, float))
+        ``(label, history)`` per method (:attr:`SearchResult.history`).
+    """
+
+    title: str
+    ylabel: str
+    curves: tuple[tuple[str, tuple[tuple[int, float], ...]], ...]
+
+    @classmethod
+    def of(cls, comparison: Comparison) -> HistoryPanel:
+        """The panel of a comparison just run."""
+        return cls.from_summary(comparison.summary())
+
+    @classmethod
+    def from_summary(cls, summary: Mapping[str, Any]) -> HistoryPanel:
+        """The panel of a :meth:`Comparison.summary` (e.g. a written ``summary.json``)."""
+        curves = []
+        for method in ("de", "mc"):
+            r = summary.get(method)
+            if r is None:
+                continue
+            label = (
+                f"DE (seed {summary['de_settings']['seed']})"
+                if method == "de"
+                else f"Monte Carlo ({r['detail']})"
+            )
+            history = tuple((int(n), float(v)) for n, v in r["history"])
+            curves.append((label, history))
+        ylabel = f"worst {summary['criterion']} so far ({summary['aggregate']} over seeds)"
+        return cls(str(summary["name"]), ylabel, tuple(curves))
+
+    @classmethod
+    def read(cls, directory: str | Path) -> HistoryPanel:
+        """The panel of a results directory written by :func:`write_results`."""
+        return cls.from_summary(json.loads((Path(directory) / "summary.json").read_text()))
+
+
+def history_figure(panels: Sequence[HistoryPanel], path: str | Path) -> Path:
+    """Draw best-so-far criterion value against simulations used, one panel per search, each
+    method a step curve; save to ``path`` (PNG) and return it."""
     import matplotlib as mpl  # noqa: PLC0415 - only for the figure
 
     mpl.use("Agg")
     import matplotlib.pyplot as plt  # noqa: PLC0415
 
-    fig, axes = plt.subplots(
-        1, len(comparisons), figsize=(4.2 * len(comparisons), 3.2), squeeze=False
-    )
-    for ax, c in zip(axes[0], comparisons, strict=True):
-        for result, style in ((c.de, "-"), (c.mc, "--")):
-            if result is None:
-                continue
-            n, v = zip(*result.history, strict=True)
-            label = "DE" if result.method == "de" else f"MC ({result.detail.split(',')[0]})"
+    fig, axes = plt.subplots(1, len(panels), figsize=(4.2 * len(panels), 3.4), squeeze=False)
+    for ax, panel in zip(axes[0], panels, strict=True):
+        for (label, history), style in zip(panel.curves, ("-", "--", ":"), strict=False):
+            n, v = zip(*history, strict=True)
             ax.step(n, v, style, where="post", label=label)
-        ax.set_title(f"{c.search.controller}, {c.search.plant}")
+        ax.set_title(panel.title, fontsize=10)
         ax.set_xlabel("simulations used")
-        ax.set_ylabel(f"worst {c.search.criterion} so far ({c.search.aggregate} over seeds)")
+        ax.set_ylabel(panel.ylabel, fontsize=9)
         ax.grid(alpha=0.3)
-        ax.legend()
+        ax.legend(fontsize=8)
     fig.tight_layout()
     p = Path(path)
     fig.savefig(p, dpi=110)

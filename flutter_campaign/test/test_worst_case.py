@@ -308,6 +308,22 @@ def test_invalid_search_files_are_refused_with_the_key_and_the_reason(
     assert message in str(info.value)
 
 
+def test_a_confirmation_reruns_the_worst_case_on_fresh_seeds_only(
+    known: worst_case.SearchResult,
+) -> None:
+    c = worst_case.confirm(KNOWN, known.factors, seeds=range(10, 14), duration=2.0)
+    points = [
+        CampaignPoint(controller="fixed_gain", seed=s, duration=2.0, **known.factors)
+        for s in range(10, 14)
+    ]
+    expected = engine.run_chunk(points).column("cost_ratio").to_pylist()
+    assert c.values == tuple(expected)
+    assert c.mean == pytest.approx(np.mean(expected))
+    assert c.standard_error == pytest.approx(np.std(expected, ddof=1) / 2.0)
+    with pytest.raises(ValueError, match="must be fresh"):
+        worst_case.confirm(KNOWN, known.factors, seeds=[1, 5])
+
+
 def test_the_shipped_search_files_are_valid() -> None:
     files = sorted(CAMPAIGNS.glob("worst_*.yaml"))
     assert files
@@ -327,23 +343,11 @@ def test_the_command_checks_runs_and_writes_the_rows(
     assert main(["worst", str(f), "--check"]) == 0
     out = capsys.readouterr().out
     assert "DE: 16 candidates x 2 seeds = 32 runs per engine call; 1 + 1 generations" in out
-    assert (
-        main(
-            [
-                "worst",
-                str(f),
-                "--workers",
-                "0",
-                "--out",
-                str(tmp_path / "r"),
-                "--figure",
-                str(tmp_path / "h.png"),
-            ]
-        )
-        == 0
-    )
+    run = ["worst", str(f), "--workers", "0", "--out", str(tmp_path / "r")]
+    assert main([*run, "--figure", str(tmp_path / "h.png"), "--confirm", "3"]) == 0
     out = capsys.readouterr().out
     assert "de: worst cost_ratio = " in out and "mc: worst cost_ratio = " in out
+    assert "de worst case on seeds 2-4: cost_ratio mean " in out
     rows = pq.read_table(tmp_path / "r" / "evaluations.parquet")
     assert rows.schema.equals(worst_case.EVALUATION_SCHEMA)
     methods = rows.column("method").to_pylist()
@@ -351,6 +355,8 @@ def test_the_command_checks_runs_and_writes_the_rows(
     assert methods.count("de") == 64  # 2 populations of 16 candidates x 2 seeds
     assert methods.count("mc") == summary["mc"]["simulations"] == summary["de"]["simulations"]
     assert (tmp_path / "h.png").stat().st_size > 0
+    assert set(summary["confirmations"]) == {"de", "mc"}
+    assert len(summary["confirmations"]["de"]["values"]) == 3
     bad = tmp_path / "bad.yaml"
     bad.write_text(yaml.safe_dump(_data(budgett=5)))
     assert main(["worst", str(bad)]) == 2
