@@ -251,11 +251,11 @@ def _worst(args: argparse.Namespace) -> int:
             comparison = worst_case.compare(
                 search, client=client, chunk=args.chunk, monte_carlo=not args.no_monte_carlo
             )
+            for result in (comparison.de, comparison.mc):
+                if result is not None:
+                    print(_worst_line(result, search.box), flush=True)
             if args.confirm > 0:
                 comparison = _confirm(comparison, args.confirm, client)
-        for result in (comparison.de, comparison.mc):
-            if result is not None:
-                print(_worst_line(result, search.box))
         out = args.out or Path("campaign_results") / "worst" / search.name
         parquet, summary = worst_case.write_results(comparison, out)
         print(f"written: {parquet}, {summary}")

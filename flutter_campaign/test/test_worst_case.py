@@ -139,7 +139,7 @@ class _Spy:
 
 @pytest.fixture(scope="module")
 def client() -> Iterator[Client]:
-    with engine.open_client(workers=2, dashboard_address=None) as c:
+    with engine.open_client(workers=2, dashboard_address=":0") as c:
         yield c
 
 
