@@ -388,6 +388,7 @@ def _dimension(name: str, value: object, where: str) -> Dimension:
 def _factor_name(key: object, plant: str, where: str) -> str:
     if key in _NOT_FACTORS:
         raise CampaignFileError(f"{where}: {key} is not a factor: {_NOT_FACTORS[str(key)]}")
+    # An unknown factor: the campaign files' message, with the nearest known name.
     _keys({key: None}, tuple(FACTORS), where.rsplit(".", 1)[0])
     name = str(key)
     if plant not in FACTORS[name].plants:
