@@ -8,6 +8,9 @@
                                [--no-progress] [--extend] [--sitl K [--sitl-seed S]]
     campaign report RESULTS_DIR --out DIR [--threshold P] [--bins NAME=EDGES|qN ...]
                                [--axis NAME ...] [--heatmap X[,Y]]
+    campaign worst SEARCH.yaml [--check] [--out DIR] [--workers N] [--chunk N]
+                               [--scheduler ADDRESS] [--dashboard-address ADDR]
+                               [--no-monte-carlo] [--figure PNG] [--confirm N]
 
 ``run`` starts an embedded Dask cluster (``--workers`` processes, one thread each) unless
 ``--scheduler`` names a running one. Rows go to ``--out`` (default
@@ -22,18 +25,24 @@ results directory (:mod:`.envelope`, :mod:`.envelope_report`): exit 1 if it hold
 from __future__ import annotations
 
 import argparse
+import contextlib
+import dataclasses
 import json
 import os
 import sys
 from pathlib import Path
+from typing import TYPE_CHECKING
 
-from . import simulate
+from . import simulate, worst_case
 from .engine import DEFAULT_CHUNK, dashboard_status, open_client, run_campaign
 from .envelope import DEFAULT_THRESHOLD, Binning, compute_envelope
 from .envelope_report import write_report
 from .errors import CampaignError, CampaignFileError
 from .spec import Campaign, Expansion, load_campaign
 from .store import MANIFEST, ResultStore, StoreIdentity, read_results
+
+if TYPE_CHECKING:
+    from distributed import Client
 
 __all__ = ["main"]
 
@@ -80,6 +89,7 @@ def _parser() -> argparse.ArgumentParser:
         "--sitl-seed", type=int, default=0, help="seed of the SITL point choice [%(default)s]"
     )
     _add_report(sub)
+    _add_worst(sub)
     return p
 
 
@@ -212,6 +222,152 @@ def _report(args: argparse.Namespace) -> int:
         print(f"campaign: {args.results}: {exc}", file=sys.stderr)
         return 1
     print(f"report: {files.markdown} ({len(files.figures)} figures)")
+    return 0
+
+
+def _add_worst(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
+    w = sub.add_parser(
+        "worst",
+        help="worst-case search over a box of factors (differential evolution), "
+        "compared with Monte Carlo at the same number of simulations",
+    )
+    w.add_argument("search", type=Path)
+    w.add_argument("--check", action="store_true", help="validate and show the plan only")
+    w.add_argument("--out", type=Path, help="results directory [campaign_results/worst/<name>]")
+    w.add_argument(
+        "--workers",
+        type=int,
+        default=os.cpu_count() or 1,
+        help="embedded cluster: worker processes; 0: in this process [%(default)s]",
+    )
+    w.add_argument("--chunk", type=int, help="points per task [a quarter batch per worker]")
+    w.add_argument(
+        "--scheduler", metavar="ADDRESS", help="join a running Dask scheduler (tcp://host:8786)"
+    )
+    w.add_argument(
+        "--dashboard-address",
+        default=":8787",
+        help="embedded cluster: dashboard address, 'none' for none [%(default)s]",
+    )
+    w.add_argument("--no-monte-carlo", action="store_true", help="skip the Monte Carlo comparison")
+    w.add_argument("--figure", type=Path, help="also draw best-so-far vs simulations (PNG)")
+    w.add_argument(
+        "--confirm",
+        type=int,
+        default=0,
+        metavar="N",
+        help="re-run each method's worst case on N fresh seeds (after the search's) [0]",
+    )
+    w.set_defaults(handler=_worst)
+
+
+def _worst_plan(search: worst_case.WorstCaseSearch) -> str:
+    s = search
+    per_gen = s.population * len(s.seeds)
+    box = ", ".join(
+        f"{d.name} {list(d.values)}"
+        if d.categorical
+        else f"{d.name} [{d.low:g}, {d.high:g}]" + (" log" if d.scale == "log" else "")
+        for d in s.box
+    )
+    return "\n".join(
+        [
+            f"search {s.name}: {s.controller} on the {s.plant} plant, {s.duration:g} s runs; "
+            f"criterion {s.criterion} ({s.aggregate} over seeds {list(s.seeds)})",
+            f"  box: {box}",
+            f"  DE: {s.population} candidates x {len(s.seeds)} seeds = {per_gen} runs per "
+            f"engine call; 1 + {s.generations} generations = at most "
+            f"{per_gen * (s.generations + 1)} of the budget {s.budget} "
+            f"(popsize {s.de.popsize}, seed {s.de.seed})",
+            "  Monte Carlo: "
+            + (
+                "none"
+                if s.monte_carlo is None
+                else f"{s.monte_carlo.method}, seed {s.monte_carlo.seed}, as many runs as DE"
+            ),
+        ]
+    )
+
+
+def _worst_line(result: worst_case.SearchResult, box: tuple[worst_case.Dimension, ...]) -> str:
+    args = ", ".join(f"{d.name}={result.factors[d.name]!r}" for d in box)
+    return (
+        f"{result.method}: worst {result.criterion} = {result.value:.6g} at {{{args}}}; "
+        f"{result.simulations} simulations in {len(result.batch_sizes)} engine calls, "
+        f"{result.seconds:.1f} s ({result.detail})"
+    )
+
+
+def _confirm(
+    comparison: worst_case.Comparison, n: int, client: Client | None
+) -> worst_case.Comparison:
+    search = comparison.search
+    first = max(search.seeds) + 1
+    seeds = range(first, first + n)
+    done = []
+    for result in (comparison.de, comparison.mc):
+        if result is None:
+            continue
+        c = worst_case.confirm(search, result.factors, seeds=seeds, client=client)
+        done.append((result.method, c))
+        print(
+            f"{result.method} worst case on seeds {first}-{first + n - 1}: {search.criterion} "
+            f"mean {c.mean:.6g} +/- {c.standard_error:.2g} (standard error), median "
+            f"{c.median:.6g}, worst {c.worst(larger_is_worse=search.larger_is_worse):.6g}",
+            flush=True,
+        )
+    return dataclasses.replace(comparison, confirmations=tuple(done))
+
+
+def _worst(args: argparse.Namespace) -> int:
+    """``campaign worst``: run a search file (exit status as ``run``)."""
+    try:
+        search = worst_case.load_search(args.search)
+        print(_worst_plan(search), flush=True)
+        if args.check:
+            return 0
+        if (args.chunk is not None and args.chunk < 1) or args.workers < 0:
+            print("campaign: --chunk must be >= 1 and --workers >= 0", file=sys.stderr)
+            return 2
+        dashboard = None if args.dashboard_address.lower() == "none" else args.dashboard_address
+        in_process = args.workers == 0 and args.scheduler is None
+        cluster = (
+            contextlib.nullcontext(None)
+            if in_process
+            else open_client(
+                scheduler=args.scheduler, workers=args.workers, dashboard_address=dashboard
+            )
+        )
+        with cluster as client:
+            if client is None:
+                print("engine: in this process", flush=True)
+            else:
+                where = args.scheduler or "embedded cluster"
+                print(f"cluster: {where}, {len(client.nthreads())} workers", flush=True)
+                print(dashboard_status(client), flush=True)
+            comparison = worst_case.compare(
+                search, client=client, chunk=args.chunk, monte_carlo=not args.no_monte_carlo
+            )
+            for result in (comparison.de, comparison.mc):
+                if result is not None:
+                    print(_worst_line(result, search.box), flush=True)
+            if args.confirm > 0:
+                comparison = _confirm(comparison, args.confirm, client)
+        out = args.out or Path("campaign_results") / "worst" / search.name
+        parquet, summary = worst_case.write_results(comparison, out)
+        print(f"written: {parquet}, {summary}")
+        if args.figure is not None:
+            panel = worst_case.HistoryPanel.of(comparison)
+            print(f"figure: {worst_case.history_figure([panel], args.figure)}")
+    except CampaignFileError as exc:
+        print(f"campaign: {exc}", file=sys.stderr)
+        return 2
+    except CampaignError as exc:
+        print(f"campaign: {exc}", file=sys.stderr)
+        return 1
+    except KeyboardInterrupt:
+        print("campaign: interrupted; nothing of this search is written", file=sys.stderr)
+        return 130
     return 0
 
 
