@@ -372,7 +372,11 @@ def _str_config(  # noqa: PLR0917 - positional: the arguments are functools.cach
         )
     else:
         lam = float(lambda_prime)
-    return StrConfig(
+    # The batch lanes run the STR of the paper with the trace bound, without the plausibility
+    # gate, the robust update and the health monitor the scalar STR has by default (they are
+    # not yet in the compiled lanes, docs/batch-simulator.md): the scalar reference of a lane
+    # is built with them off too, so that both run the same controller.
+    return StrConfig.paper_algorithm(
         design_model=model,
         lambda_prime=lam,
         beta=float(beta),

@@ -21,7 +21,7 @@ from flutter_core.batch_scalar import run_lane_scalar
 from flutter_core.batch_spec import LaneSpec, SpeedProfile
 from flutter_core.errors import ConfigurationError
 from flutter_core.flight import ParameterVariation
-from flutter_core.selftuner import ControllerMode, P0Choice
+from flutter_core.selftuner import ControllerMode, P0Choice, StrConfig
 from flutter_core.simulation import PaperCase, run_scenario
 
 #: Normwise relative difference allowed between a batch lane and its scalar run over a whole
@@ -127,8 +127,11 @@ def test_scalar_reference_is_run_scenario() -> None:
             speed=SpeedProfile.constant(0.95), release_time=10.0, seed=4, duration=20.0
         ),
     }
+    # The lanes' STR is the paper's with the trace bound (batch_spec: the safeguards are not in
+    # the compiled lanes yet), so the reference runs that configuration too.
+    paper = StrConfig.paper_algorithm(trace_limit=StrConfig().trace_limit)
     for case, spec in cases.items():
-        ref = run_scenario(case, seed=4, duration=20.0)
+        ref = run_scenario(case, seed=4, duration=20.0, config=paper)
         mine = run_lane_scalar(spec).result
         for field in ("y", "u_applied", "theta", "beta", "mode", "adapting", "stores_released"):
             np.testing.assert_array_equal(getattr(mine, field), getattr(ref, field), err_msg=field)
