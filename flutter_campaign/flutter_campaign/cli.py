@@ -4,14 +4,16 @@
 
     campaign check CAMPAIGN.yaml                 # validate; points per study, what is left out
     campaign run CAMPAIGN.yaml [--out DIR] [--workers N] [--chunk N]
+                               [--simulator batch|scalar]
                                [--scheduler ADDRESS] [--dashboard-address ADDR]
                                [--no-progress] [--extend]
 
 ``run`` starts an embedded Dask cluster (``--workers`` processes, one thread each) unless
 ``--scheduler`` names a running one. Rows go to ``--out`` (default
 ``campaign_results/<name>``); running the same command again resumes: ids already written are
-skipped. Exit status: 0 done, 1 runtime failure, 2 invalid campaign file or arguments, 130
-interrupted (the rows written so far are kept).
+skipped. ``--simulator`` picks the seam's simulator (``batch``, the default, or ``scalar``); a
+results directory holds the rows of one only. Exit status: 0 done, 1 runtime failure, 2
+invalid campaign file or arguments, 130 interrupted (the rows written so far are kept).
 """
 
 from __future__ import annotations
@@ -45,7 +47,15 @@ def _parser() -> argparse.ArgumentParser:
         help="embedded cluster: worker processes [%(default)s]",
     )
     run.add_argument(
-        "--chunk", type=int, default=DEFAULT_CHUNK, help="points per task [%(default)s]"
+        "--chunk",
+        type=int,
+        help=f"points per task [{DEFAULT_CHUNK} batch, {simulate.DEFAULT_CHUNKS['scalar']} scalar]",
+    )
+    run.add_argument(
+        "--simulator",
+        choices=simulate.SIMULATORS,
+        default=simulate.DEFAULT_SIMULATOR,
+        help="the seam's simulator: the batch simulator or the scalar core [%(default)s]",
     )
     run.add_argument(
         "--scheduler", metavar="ADDRESS", help="join a running Dask scheduler (tcp://host:8786)"
@@ -80,14 +90,24 @@ def _summary(campaign: Campaign, expansion: Expansion) -> str:
 
 
 def _run(args: argparse.Namespace, campaign: Campaign, expansion: Expansion) -> int:
-    if args.chunk < 1 or args.workers < 1:
+    chunk = simulate.DEFAULT_CHUNKS[args.simulator] if args.chunk is None else args.chunk
+    if chunk < 1 or args.workers < 1:
         print("campaign: --chunk and --workers must be >= 1", file=sys.stderr)
         return 2
     out = args.out or Path("campaign_results") / campaign.name
-    identity = StoreIdentity(
-        campaign.name, expansion.point_set, len(expansion.points), simulate.SIMULATOR
-    )
+    simulator = simulate.simulator_id(args.simulator)
+    identity = StoreIdentity(campaign.name, expansion.point_set, len(expansion.points), simulator)
     with ResultStore(out) as store:
+        old = store.identity
+        if old is not None and store.rows and old.simulator != simulator:
+            names = [n for n in simulate.SIMULATORS if simulate.simulator_id(n) == old.simulator]
+            hint = f"rerun with --simulator {names[0]}, or " if names else ""
+            print(
+                f"campaign: {out} holds rows of simulator {old.simulator!r}; "
+                f"{hint}use a new results directory",
+                file=sys.stderr,
+            )
+            return 2
         done = len({p.id for p in expansion.points} & store.done_ids())
         print(f"results: {out} ({done} of {len(expansion.points)} runs already written)")
         if done == len(expansion.points):
@@ -100,16 +120,20 @@ def _run(args: argparse.Namespace, campaign: Campaign, expansion: Expansion) -> 
         ) as client:
             workers = len(client.nthreads())
             where = args.scheduler or "embedded cluster"
-            print(f"cluster: {where}, {workers} workers; chunks of {args.chunk} runs")
+            print(
+                f"cluster: {where}, {workers} workers; chunks of {chunk} runs; "
+                f"simulator {args.simulator} ({simulator})"
+            )
             print(dashboard_status(client), flush=True)
             result = run_campaign(
                 expansion.points,
                 store,
                 identity=identity,
                 client=client,
-                chunk=args.chunk,
+                chunk=chunk,
                 extend=args.extend,
                 progress=not args.no_progress,
+                simulator=args.simulator,
             )
     print(
         f"done: {result.ran} runs in {result.seconds:.1f} s ({result.runs_per_second:.1f} runs/s); "

@@ -4,7 +4,8 @@
   one thread each) or, with ``scheduler``, an existing cluster; the same code runs on both.
 * :func:`evaluate_chunks` / :func:`evaluate` -- run any list of points on the cluster and get
   their rows (one table per finished chunk, or one table for all). This is what a campaign, a
-  worst-case search or a confirmation run builds on.
+  worst-case search or a confirmation run builds on. ``simulator`` picks the seam's simulator
+  (:data:`~flutter_campaign.simulate.SIMULATORS`: ``batch`` by default, or ``scalar``).
 * :func:`run_campaign` -- a campaign into a :class:`~flutter_campaign.store.ResultStore`:
   skips the ids already written (resume), writes one part file per finished chunk, shows
   progress.
@@ -56,9 +57,10 @@ __all__ = [
     "run_chunk",
 ]
 
-#: Points per task. ~0.1-1 s of work per task with the scalar seam at a few seconds of
-#: simulated time per run; with the batch simulator, make it large (thousands: one batch).
-DEFAULT_CHUNK = 32
+#: Points per task of the default simulator (:data:`~flutter_campaign.simulate.DEFAULT_CHUNKS`
+#: has both: 32 for the scalar seam, ~0.1-1 s of work at a few seconds of simulated time per
+#: run; 512 for the batch, whose set-up and task overhead are per call).
+DEFAULT_CHUNK = simulate.DEFAULT_CHUNKS[simulate.DEFAULT_SIMULATOR]
 
 
 def chunked(points: Sequence[CampaignPoint], size: int) -> list[tuple[CampaignPoint, ...]]:
@@ -68,9 +70,11 @@ def chunked(points: Sequence[CampaignPoint], size: int) -> list[tuple[CampaignPo
     return [tuple(points[i : i + size]) for i in range(0, len(points), size)]
 
 
-def run_chunk(points: Sequence[CampaignPoint]) -> pa.Table:
+def run_chunk(
+    points: Sequence[CampaignPoint], simulator: str = simulate.DEFAULT_SIMULATOR
+) -> pa.Table:
     """The task: simulate ``points`` through the seam and return their rows (no I/O)."""
-    return to_table(points, simulate.simulate_points(points))
+    return to_table(points, simulate.simulate_points(points, simulator=simulator))
 
 
 @contextlib.contextmanager
@@ -139,6 +143,7 @@ def evaluate_chunks(
     client: Client,
     chunk: int = DEFAULT_CHUNK,
     in_flight: int | None = None,
+    simulator: str = simulate.DEFAULT_SIMULATOR,
 ) -> Iterator[pa.Table]:
     """Run ``points`` on the cluster; yield each chunk's rows as soon as it is finished.
 
@@ -153,6 +158,8 @@ def evaluate_chunks(
     in_flight : int, optional
         Tasks submitted ahead (default: twice the cluster's threads, at least 4): bounds the
         client's and the scheduler's memory for campaigns of millions of runs.
+    simulator : str
+        The seam's simulator (:data:`~flutter_campaign.simulate.SIMULATORS`).
 
     Raises
     ------
@@ -162,12 +169,13 @@ def evaluate_chunks(
     from distributed import as_completed  # noqa: PLC0415
     from distributed.scheduler import KilledWorker  # noqa: PLC0415
 
+    simulate.simulator_id(simulator)  # refuse an unknown name before anything runs
     chunks = iter(chunked(points, chunk))
     window = in_flight or max(4, 2 * sum(client.nthreads().values()))
 
     def submit(c: tuple[CampaignPoint, ...]) -> Any:
-        key = f"campaign-chunk-{c[0].id}-{c[-1].id}-{len(c)}"
-        return client.submit(run_chunk, c, key=key)
+        key = f"campaign-chunk-{simulator}-{c[0].id}-{c[-1].id}-{len(c)}"
+        return client.submit(run_chunk, c, simulator, key=key)
 
     pending = as_completed([submit(c) for c in _take(chunks, window)], with_results=True)
     try:
@@ -191,10 +199,14 @@ def _take(it: Iterator[tuple[CampaignPoint, ...]], n: int) -> list[tuple[Campaig
 
 
 def evaluate(
-    points: Sequence[CampaignPoint], *, client: Client, chunk: int = DEFAULT_CHUNK
+    points: Sequence[CampaignPoint],
+    *,
+    client: Client,
+    chunk: int = DEFAULT_CHUNK,
+    simulator: str = simulate.DEFAULT_SIMULATOR,
 ) -> pa.Table:
     """The rows of ``points`` (:data:`~flutter_campaign.rows.ROW_SCHEMA`) in their order."""
-    tables = list(evaluate_chunks(points, client=client, chunk=chunk))
+    tables = list(evaluate_chunks(points, client=client, chunk=chunk, simulator=simulator))
     table = pa.concat_tables(tables) if tables else ROW_SCHEMA.empty_table()
     where = {pid: i for i, pid in enumerate(table.column("id").to_pylist())}
     return table.take([where[p.id] for p in points])
@@ -240,6 +252,7 @@ def run_campaign(
     extend: bool = False,
     progress: bool = True,
     on_part: Callable[[pa.Table], None] | None = None,
+    simulator: str = simulate.DEFAULT_SIMULATOR,
 ) -> CampaignRun:
     """Run the points not yet in ``store`` and write their rows, one part per chunk.
 
@@ -261,7 +274,20 @@ def run_campaign(
         Show a progress bar (runs done, runs/s, ETA) on stderr.
     on_part : callable, optional
         Called with each chunk's table after it is written (tests, live monitors).
+    simulator : str
+        The seam's simulator; ``identity.simulator`` must name it
+        (:func:`~flutter_campaign.simulate.simulator_id`).
+
+    Raises
+    ------
+    ValueError
+        If ``identity`` names another simulator than ``simulator``.
     """
+    if identity.simulator != simulate.simulator_id(simulator):
+        raise ValueError(
+            f"identity names simulator {identity.simulator!r}, the run uses {simulator!r} "
+            f"({simulate.simulator_id(simulator)!r})"
+        )
     store.bind(identity, extend=extend)
     done = store.done_ids()
     todo = [p for p in points if p.id not in done]
@@ -270,7 +296,7 @@ def run_campaign(
     t0 = time.perf_counter()
     ran = parts = 0
     try:
-        for table in evaluate_chunks(todo, client=client, chunk=chunk):
+        for table in evaluate_chunks(todo, client=client, chunk=chunk, simulator=simulator):
             store.write_part(table)
             ran += table.num_rows
             parts += 1

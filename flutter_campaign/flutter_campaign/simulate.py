@@ -1,11 +1,20 @@
 """The simulator seam: :func:`simulate_points` runs a list of points, one row each.
 
-This is the only place the campaign engine touches a simulator. It is implemented here with
-the scalar core, one closed loop at a time
-(:func:`flutter_core.simulation.simulate_closed_loop`); the batch simulator
-(``flutter_core.batch``, N loops as arrays) replaces the body of :func:`simulate_points` when
-it lands, and nothing else changes. The result columns are those of
-:data:`flutter_campaign.rows.RESULT_SCHEMA`.
+This is the only place the campaign engine touches a simulator. Two simulators stand behind
+it (:data:`SIMULATORS`), with the same result columns
+(:data:`flutter_campaign.rows.RESULT_SCHEMA`) and the same definitions of them:
+
+* ``batch`` (the default): the batch simulator (:func:`flutter_core.batch.simulate_batch`),
+  many points as the lanes of one call (:mod:`flutter_campaign.lanes` builds them). A point
+  the batch cannot run (``lqg``; a lane the core refuses) or whose lane would part from the
+  scalar run (an estimator breakdown; a fixed-gain sample the scalar STR's plausibility gate
+  refuses) runs on the scalar path, so its row is the scalar one. ``adaptive`` rows are the
+  batch STR's, which lacks the scalar STR's safeguards for now (:mod:`flutter_campaign.lanes`);
+* ``scalar``: the scalar core, one closed loop at a time
+  (:func:`flutter_core.simulation.simulate_closed_loop`).
+
+Each has its own :func:`simulator_id`, stored in every results manifest, so that a resume
+never mixes rows of the two.
 
 How a point becomes a run (the protocol of :func:`flutter_core.simulation.run_scenario`):
 
@@ -33,14 +42,27 @@ with the true noise (as ``flutter_core.studies``); it is NaN on the full-order p
 there). ``settling_time``: from the last event (the adaptive onset or the release, else 0)
 until the 0.5 s moving rms of ``y`` stays at most twice the final-window rms; NaN if not
 stable.
+
+The batch path computes these from each lane's recorded trajectory (``record=True``) with
+the same code (:func:`_row`). :class:`~flutter_core.batch_result.BatchResult`'s own per-lane
+results share the definitions of ``diverged``, ``divergence_time``, ``rms_y``, ``rms_u``,
+``saturated_pct`` and ``max_abs_u``, but not the others: its ``stable`` is "ran its whole
+duration" (no growth or saturation rule); its settling time uses 1 s windows and
+``2 rms y*`` (the known-parameter GMV optimum; NaN when the last window is above it) where the
+seam's uses 0.5 s windows and twice the final-window rms (NaN when not stable); its ``J/J*``
+has a 10 s final window whatever the duration, takes ``Xi`` at the last sample's condition
+(the seam: at ``t = duration``), and on the full-order plant is a figure of merit where the
+seam's is NaN. The settling rule needs the whole output after the last event, which only the
+records hold (``flutter_campaign/README.md``, "The batch seam").
 """
 
 from __future__ import annotations
 
 import functools
 import math
+from collections import Counter
 from collections.abc import Sequence
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -61,13 +83,46 @@ from flutter_core.selftuner import (
 )
 from flutter_core.simulation import ClosedLoopResult, ScheduledEvent, simulate_closed_loop
 
+from .lanes import gated_sample, try_lane_spec
 from .points import CampaignPoint, undefined_reason
 
-__all__ = ["SIMULATOR", "simulate_points"]
+if TYPE_CHECKING:
+    from flutter_core.batch_result import LaneTrace
+    from flutter_core.batch_spec import LaneSpec
 
-#: Names the simulator behind the seam; stored in every results manifest, so that a resume
-#: never mixes rows of two simulators.
-SIMULATOR = "flutter_core.simulation.simulate_closed_loop/1"
+__all__ = [
+    "DEFAULT_CHUNKS",
+    "DEFAULT_SIMULATOR",
+    "SIMULATOR",
+    "SIMULATORS",
+    "simulate_points",
+    "simulate_points_batch",
+    "simulator_id",
+]
+
+#: The simulators behind the seam (module docstring).
+SIMULATORS = ("batch", "scalar")
+#: The one :func:`simulate_points` uses unless told.
+DEFAULT_SIMULATOR = "batch"
+#: Names of the simulators, as stored in a results manifest. Bump ``batch`` when the batch
+#: kernels' STR changes what a lane computes (the safeguards: plausibility gate, robust
+#: update, health monitor, coming to the batch kernels), so that no directory mixes rows.
+_SIMULATOR_IDS = {
+    "batch": "flutter_core.batch.simulate_batch/1",
+    "scalar": "flutter_core.simulation.simulate_closed_loop/1",
+}
+#: The default simulator's name.
+SIMULATOR = _SIMULATOR_IDS[DEFAULT_SIMULATOR]
+#: Points per engine task: the scalar seam runs ~0.1-1 s per 32 runs of a few seconds; the
+#: batch wants many lanes per call (its set-up and the task overhead are per call).
+DEFAULT_CHUNKS = {"batch": 512, "scalar": 32}
+
+#: Memory of a batch call's recorded trajectories: about 110 bytes per lane-sample in the
+#: kernels' records and as much again in the per-lane copies (``BatchResult.traces``).
+_RECORD_BYTES_PER_SAMPLE = 224
+#: Budget for one call's records; a call holds at most 128 lanes (the kernels' lane block).
+_RECORD_BUDGET = 96 * 2**20
+_MAX_LANES = 128
 
 #: Window of the final-state metrics: 10 s (the full-order study's), at most a quarter run.
 _FINAL_WINDOW = 10.0
@@ -76,18 +131,140 @@ _SETTLE_WINDOW = 0.5
 _NAN = math.nan
 
 
-def simulate_points(points: Sequence[CampaignPoint]) -> list[dict[str, Any]]:
-    """Run every point; one row of result columns each, in the order of ``points``.
-
-    A run that the core refuses or that breaks down (e.g. ``RecursiveLeastSquares`` overflow
-    without a trace bound) gives a row with ``error`` set and ``stable`` false.
+def simulator_id(simulator: str) -> str:
+    """The manifest name of ``simulator`` (one of :data:`SIMULATORS`).
 
     Raises
     ------
-    flutter_campaign.errors.PointError
-        Never for a valid point; :class:`CampaignPoint` validates at construction.
+    ValueError
+        For another name.
     """
-    return [_simulate_one(p) for p in points]
+    try:
+        return _SIMULATOR_IDS[simulator]
+    except KeyError:
+        raise ValueError(
+            f"simulator must be one of {', '.join(SIMULATORS)}; got {simulator!r}"
+        ) from None
+
+
+def simulate_points(
+    points: Sequence[CampaignPoint], *, simulator: str = DEFAULT_SIMULATOR
+) -> list[dict[str, Any]]:
+    """Run every point; one row of result columns each, in the order of ``points``.
+
+    A run that the core refuses or that breaks down (e.g. an indirect controller's
+    ``RecursiveLeastSquares`` overflow) gives a row with ``error`` set and ``stable`` false.
+
+    Parameters
+    ----------
+    points : sequence of CampaignPoint
+        The runs.
+    simulator : str
+        ``batch`` or ``scalar`` (module docstring).
+
+    Raises
+    ------
+    ValueError
+        For an unknown ``simulator``.
+    """
+    simulator_id(simulator)
+    if simulator == "scalar":
+        return [_simulate_one(p) for p in points]
+    return simulate_points_batch(points)
+
+
+def simulate_points_batch(
+    points: Sequence[CampaignPoint], *, routes: Counter[str] | None = None
+) -> list[dict[str, Any]]:
+    """The batch seam: the rows of ``points`` from :func:`flutter_core.batch.simulate_batch`.
+
+    Points are grouped by what one batch call needs identical (``dt``) and by what the
+    kernels run as one lane group (plant; STR or indirect), longest runs first, and each
+    group is cut into calls of at most :data:`_MAX_LANES` lanes and :data:`_RECORD_BUDGET`
+    bytes of records. A point goes to the scalar path (:func:`_simulate_one`) when it has no
+    lane (:func:`flutter_campaign.lanes.try_lane_spec`), when its lane's RLS update broke
+    down (the scalar STR's health monitor carries on there, and the scalar indirect
+    controller's error is the row's text), or when the scalar STR's plausibility gate would
+    have refused a sample of a fixed-gain lane (:func:`flutter_campaign.lanes.gated_sample`).
+
+    Parameters
+    ----------
+    points : sequence of CampaignPoint
+        The runs.
+    routes : collections.Counter, optional
+        Incremented per point with how it ran: ``batch``, or ``scalar: <why>``.
+    """
+    counts: Counter[str] = Counter() if routes is None else routes
+    rows: list[dict[str, Any] | None] = [None] * len(points)
+    groups: dict[tuple[float, str, bool], list[tuple[int, LaneSpec]]] = {}
+    for k, point in enumerate(points):
+        spec = try_lane_spec(point)
+        if spec is None:
+            counts[f"scalar: no lane ({point.controller})"] += 1
+            rows[k] = _simulate_one(point)
+            continue
+        key = (point.dt, point.plant, point.controller == "indirect")
+        groups.setdefault(key, []).append((k, spec))
+    for group in groups.values():
+        group.sort(key=lambda lane: -lane[1].steps)  # stable: the points' order otherwise
+        for call in _calls(group):
+            _run_call(call, points, rows, counts)
+    return rows  # type: ignore[return-value]  # every slot is filled
+
+
+def _run_call(
+    call: list[tuple[int, LaneSpec]],
+    points: Sequence[CampaignPoint],
+    rows: list[dict[str, Any] | None],
+    counts: Counter[str],
+) -> None:
+    """One batch call; if the core refuses a lane (e.g. a flight condition that is not
+    oscillatory, found while tabulating a ramp), the call fails as a whole: its halves are
+    run again until the refused lanes are alone, and those run on the scalar path, whose row
+    carries the core's message (as the scalar seam's)."""
+    from flutter_core.batch import simulate_batch  # noqa: PLC0415 - loads numba
+
+    try:
+        result = simulate_batch([spec for _, spec in call], record=True)
+    except FlutterCoreError:
+        if len(call) == 1:
+            ((k, _),) = call
+            counts["scalar: the batch refused the lane"] += 1
+            rows[k] = _simulate_one(points[k])
+            return
+        half = len(call) // 2
+        _run_call(call[:half], points, rows, counts)
+        _run_call(call[half:], points, rows, counts)
+        return
+    assert result.traces is not None  # record=True
+    for (k, _), trace in zip(call, result.traces, strict=True):
+        rows[k] = _lane_row(points[k], trace, counts)
+
+
+def _calls(group: list[tuple[int, LaneSpec]]) -> list[list[tuple[int, LaneSpec]]]:
+    """``group`` (longest first) cut into batch calls within the record budget."""
+    calls: list[list[tuple[int, LaneSpec]]] = []
+    i = 0
+    while i < len(group):
+        longest = group[i][1].steps
+        size = max(1, min(_MAX_LANES, _RECORD_BUDGET // (longest * _RECORD_BYTES_PER_SAMPLE)))
+        calls.append(group[i : i + size])
+        i += size
+    return calls
+
+
+def _lane_row(point: CampaignPoint, trace: LaneTrace, counts: Counter[str]) -> dict[str, Any]:
+    """The row of a batch lane, or of the scalar run where the lane would part from it."""
+    from flutter_core.batch_result import LaneStatus  # noqa: PLC0415
+
+    if trace.status is LaneStatus.ESTIMATOR_FAILED:
+        counts["scalar: estimator breakdown in the batch lane"] += 1
+        return _simulate_one(point)
+    if gated_sample(point, trace.result.y[: trace.stop_index]) is not None:
+        counts["scalar: the STR's plausibility gate acts"] += 1
+        return _simulate_one(point)
+    counts["batch"] += 1
+    return _row(point, trace.result)
 
 
 def _simulate_one(point: CampaignPoint) -> dict[str, Any]:
@@ -96,9 +273,7 @@ def _simulate_one(point: CampaignPoint) -> dict[str, Any]:
         return _failed(reason)
     try:
         plant = _plant(point)
-        onset = point.onset_index
-        adaptive = point.controller in ("adaptive", "indirect")
-        switch = onset if adaptive else None
+        switch = _switch(point)
         first = _first_mode(point, switch)
         controller = _controller(point, plant, first)
         events = _events(point, switch)
@@ -112,14 +287,26 @@ def _simulate_one(point: CampaignPoint) -> dict[str, Any]:
         )
     except FlutterCoreError as exc:
         return _failed(f"{type(exc).__name__}: {exc}")
+    return _row(point, result)
+
+
+def _switch(point: CampaignPoint) -> int | None:
+    """Sample of the switch to adaptive (``adaptive``, ``indirect``); ``None``: never."""
+    return point.onset_index if point.controller in ("adaptive", "indirect") else None
+
+
+def _row(point: CampaignPoint, result: ClosedLoopResult) -> dict[str, Any]:
+    """The result columns of ``point``'s run (module docstring): both simulators' rows."""
     try:
         xi = _xi(point) if point.plant == "reduced" else _NAN
     except FlutterCoreError:
         xi = _NAN  # no known-parameter optimum at that condition (e.g. non-oscillatory)
     t_event = max(
-        (i * point.dt for i in (onset, point.release_index) if i is not None), default=0.0
+        (i * point.dt for i in (point.onset_index, point.release_index) if i is not None),
+        default=0.0,
     )
     row = _metrics(result, point, xi=xi, t_event=t_event)
+    switch = _switch(point)
     row["adaptive_from"] = _NAN if switch is None else switch * point.dt
     return row
 

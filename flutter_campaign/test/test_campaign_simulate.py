@@ -1,21 +1,23 @@
-"""The scalar simulator seam against the core's own protocols.
+"""The scalar simulator seam against the core's own protocols (``simulator="scalar"``).
 
 References: :func:`flutter_core.simulation.run_scenario` (the paper's three reduced-order
 cases: ramp, fixed-gain-to-adaptive switch at V = Vf, stores release with the beta schedule)
 and :func:`flutter_core.full_order_study.run` (the full-order comparison, with its metrics).
-The seam builds the same runs from campaign points, so the rows must agree exactly.
+The seam builds the same runs from campaign points, so the rows must agree exactly. The
+batch seam is compared with this one in ``test_campaign_simulate_batch.py``.
 """
 
 from __future__ import annotations
 
 import math
+from typing import Any
 
 import numpy as np
 import pytest
 
 from flutter_campaign.points import CampaignPoint
 from flutter_campaign.rows import RESULT_SCHEMA, to_table
-from flutter_campaign.simulate import simulate_points
+from flutter_campaign.simulate import simulate_points as _simulate_points
 from flutter_core import full_order_study as fos
 from flutter_core.flight import ParameterVariation, reduced_model_at
 from flutter_core.models import innovation_model
@@ -23,6 +25,13 @@ from flutter_core.selftuner import ControllerMode
 from flutter_core.simulation import PaperCase, run_scenario, scenario
 
 VARIATION = ParameterVariation(0.3, 0.3, -0.3)
+
+
+def simulate_points(points: list[CampaignPoint]) -> list[dict[str, Any]]:
+    """The scalar seam."""
+    return _simulate_points(points, simulator="scalar")
+
+
 #: Paper case -> (campaign factors of the same protocol, shortened duration [s]).
 CASES = {
     PaperCase.CONSTANT: ({"speed_ratio": 1.3}, 6.0),
