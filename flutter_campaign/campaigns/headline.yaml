@@ -1,6 +1,8 @@
 # Headline flight-envelope campaign: 180 000 runs over the reduced-order plant and the three
-# full-order stores configurations. Sized for the batch simulator (flutter_core.batch); on
-# the scalar seam it is about 5 CPU-hours (flutter_campaign/README.md). Count and check it with
+# full-order stores configurations. Sized for the batch seam (the default simulator): about
+# 21 CPU-minutes of simulation, 12 of them the 4 800 lqg runs, which run on the scalar path;
+# about 13 min on 2 free cores with the campaign's overhead. On the scalar seam it is about 5
+# CPU-hours (flutter_campaign/README.md, "Throughput"). Count and check it with
 #   campaign check flutter_campaign/campaigns/headline.yaml
 name: headline
 description: >
