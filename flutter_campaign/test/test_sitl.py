@@ -82,7 +82,7 @@ def test_the_module_imports_without_ros() -> None:
 @pytest.mark.parametrize("name", list(POINTS))
 def test_the_reference_loop_is_the_seams(name: str) -> None:
     point = POINTS[name]
-    row = simulate_points([point])[0]
+    row = simulate_points([point], simulator="scalar")[0]  # the STR as flown
     ours = sitl.trajectory_metrics(sitl.reference_trajectory(point), point)
     assert set(ours) == set(row)
     for key, value in ours.items():
