@@ -28,8 +28,8 @@ class CaseCost(NamedTuple):
     variation: float
     safeguarded: float
     plain: float
-    fallbacks: int
-    gated: int
+    fallbacks: int  # steps the law spent on the health monitor's fallback
+    gated: int  # samples the plausibility gate replaced
     rejected_updates: int
 
 
@@ -51,10 +51,13 @@ def _xi_at_end(case: PaperCase, variation: float) -> float:
 def clean_cost(seeds: int = 10) -> tuple[list[CaseCost], Extremes]:
     """J/Xi with and without the safeguards, and the extremes seen with them."""
     extremes = [0.0, 0.0, 0.0, 0.0]
+    events = {"gated": 0, "fallback_steps": 0}
     original_step = SelfTuningRegulator.step
 
     def watched(self: SelfTuningRegulator, y: float):  # type: ignore[no-untyped-def]
         step = original_step(self, y)
+        events["gated"] += int(step.gated)
+        events["fallback_steps"] += int(step.fallback)
         if step.adapting:
             ratio = abs(step.prediction_error) / step.error_scale
             values = (ratio, max(abs(v) for v in step.theta), abs(step.prediction_error))
@@ -68,7 +71,8 @@ def clean_cost(seeds: int = 10) -> tuple[list[CaseCost], Extremes]:
         for variation in (0.0, 0.3, -0.3):
             xi = _xi_at_end(case, variation)
             costs: dict[str, list[float]] = {"safe": [], "plain": []}
-            fallbacks = gated = rejected = 0
+            rejected = 0
+            before = dict(events)
             for seed in range(seeds):
                 SelfTuningRegulator.step = watched  # type: ignore[method-assign]
                 try:
@@ -91,8 +95,8 @@ def clean_cost(seeds: int = 10) -> tuple[list[CaseCost], Extremes]:
                     variation,
                     float(np.mean(costs["safe"])),
                     float(np.mean(costs["plain"])),
-                    fallbacks,
-                    gated,
+                    events["fallback_steps"] - before["fallback_steps"],
+                    events["gated"] - before["gated"],
                     rejected,
                 )
             )
@@ -122,6 +126,10 @@ def main() -> None:
     print(f"| implied pole radius | {ext.pole_radius:.2f} | {limits.pole_limit:g} |")
     total = sum(r.rejected_updates for r in rows)
     print(f"\nAdaptive steps without an update (warm-up, gross errors): {total}")
+    print(
+        f"Gated samples: {sum(r.gated for r in rows)}; "
+        f"steps on the fallback: {sum(r.fallbacks for r in rows)}"
+    )
     if not math.isfinite(ext.error_over_scale):
         raise SystemExit("non-finite extreme")
 
