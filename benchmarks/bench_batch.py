@@ -1,7 +1,9 @@
 """Throughput of the batch simulator against the scalar core, both measured in this run.
 
 Two cases, each the paper's ramp (0.9 -> 1.3 Vf over 20 s, then held; fixed gain until
-V = Vf, then the adaptive STR), 60 s per lane:
+V = Vf, then the adaptive STR), 60 s per lane. Both sides run the STR with its safeguards at
+the ``StrConfig`` defaults (plausibility gate, Huber-weighted RLS with gross-error exclusion,
+health monitor; ``LaneSpec``'s defaults); ``--paper`` runs both as the paper's raw algorithm:
 
 * reduced-order plant, STR: target >= 1e7 samples/s and >= 300 x the scalar core;
 * full-order plant (configuration 1), STR: target >= 1e6 samples/s and >= 100 x.
@@ -17,6 +19,7 @@ Usage (after ``. scripts/env.sh``)::
 
     python benchmarks/bench_batch.py                  # a few minutes
     python benchmarks/bench_batch.py --quick          # a short look
+    python benchmarks/bench_batch.py --paper          # without the STR's safeguards
 """
 
 from __future__ import annotations
@@ -46,9 +49,10 @@ class Case:
     target_ratio: float
 
 
-def _specs(case: Case, lanes: int, duration: float) -> list[LaneSpec]:
+def _specs(case: Case, lanes: int, duration: float, *, paper: bool) -> list[LaneSpec]:
     ramp = SpeedProfile.ramp()  # 0.9 -> 1.3 Vf over 20 s, then held
-    return [LaneSpec(plant=case.plant, speed=ramp, duration=duration, seed=s) for s in range(lanes)]
+    make = LaneSpec.paper_algorithm if paper else LaneSpec
+    return [make(plant=case.plant, speed=ramp, duration=duration, seed=s) for s in range(lanes)]
 
 
 def _scalar_rate(spec: LaneSpec) -> tuple[float, float]:
@@ -71,8 +75,9 @@ def numpy_str_rate(lanes: int, steps: int) -> float:
     """samples/s of the reduced plant + adaptive STR vectorised with numpy alone.
 
     The per-step arithmetic of the kernels as whole-array numpy operations over lanes
-    (``(N,)``, ``(N, 4)``, ``(N, 4, 4)``), without events, metrics or divergence checks: the
-    alternative to the compiled stages, timed for docs/batch-simulator.md.
+    (``(N,)``, ``(N, 4)``, ``(N, 4, 4)``), without events, metrics, divergence checks or the
+    STR's safeguards: the alternative to the compiled stages, timed for
+    docs/batch-simulator.md.
     """
     from flutter_core.models import NOMINAL_DESIGN_MODEL  # noqa: PLC0415
     from flutter_core.selftuner import StrConfig, initial_covariance  # noqa: PLC0415
@@ -115,9 +120,9 @@ def _pct(values: list[float]) -> str:
     return f"p10 {p10:.3g}  p50 {p50:.3g}  p90 {p90:.3g}"
 
 
-def run_case(case: Case, *, lanes: int, duration: float, repeats: int) -> bool:
+def run_case(case: Case, *, lanes: int, duration: float, repeats: int, paper: bool) -> bool:
     """Measure one case; print the percentiles and ratios; return whether both targets hold."""
-    specs = _specs(case, lanes, duration)
+    specs = _specs(case, lanes, duration, paper=paper)
     t0 = time.perf_counter()
     simulate_batch(specs[:2])  # compile (or load the cached kernels) and warm the caches
     warm = time.perf_counter() - t0
@@ -155,18 +160,23 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--duration", type=float, default=60.0, help="seconds per lane")
     parser.add_argument("--repeats", type=int, default=7)
     parser.add_argument("--quick", action="store_true", help="1024/128 lanes, 3 repeats")
+    parser.add_argument(
+        "--paper", action="store_true", help="the paper's raw STR (no safeguards) on both sides"
+    )
     args = parser.parse_args(argv)
     if args.quick:
         args.lanes, args.full_lanes, args.repeats = 1024, 128, 3
     print(f"# bench_batch: {platform.processor() or platform.machine()}, {os.cpu_count()} cores")
     print(f"load average before: {os.getloadavg()[0]:.2f} (shared machine: figures provisional)")
+    guards = "off (the paper's algorithm)" if args.paper else "on (StrConfig defaults)"
+    print(f"STR safeguards, batch and scalar core: {guards}")
     cases = (
         (Case("reduced-order plant, STR", "reduced", args.lanes, 1e7, 300.0), args.lanes),
         (Case("full-order plant (config 1), STR", "full_order", args.full_lanes, 1e6, 100.0),
          args.full_lanes),
     )  # fmt: skip
     for case, lanes in cases:
-        run_case(case, lanes=lanes, duration=args.duration, repeats=args.repeats)
+        run_case(case, lanes=lanes, duration=args.duration, repeats=args.repeats, paper=args.paper)
     rates = [numpy_str_rate(args.lanes, 500) for _ in range(3)]
     print(f"\n## numpy-only vectorisation (reduced plant + STR step, {args.lanes} lanes)")
     print(f"samples/s: {_pct(rates)}")

@@ -8,9 +8,11 @@ each group is one set of lane arrays advanced by the compiled stages of
 
 Each lane reproduces the scalar core's run of the same spec
 (:func:`~flutter_core.batch_scalar.run_lane_scalar`) to round-off: same noise stream, same
-events at the same samples, same operations. A lane whose ``y`` crosses its divergence limit
-(or is not finite), or whose RLS update breaks down, is frozen at that sample and flagged;
-the other lanes never read its state, so it cannot change their results.
+events at the same samples, same operations, and the STR's safeguards (plausibility gate,
+Huber-weighted RLS with gross-error exclusion, health monitor) with the same decisions. A
+lane whose ``y`` crosses its divergence limit (or is not finite), or whose indirect
+controller's RLS update breaks down, is frozen at that sample and flagged; the other lanes
+never read its state, so it cannot change their results.
 
 Example
 -------
@@ -39,6 +41,7 @@ from .batch_result import (
     LaneStatus,
     LaneTrace,
     MetricSettings,
+    SafeguardTrace,
     lane_reference,
     settle_index,
 )
@@ -53,6 +56,11 @@ DEFAULT_CHUNK = 512
 
 _Tuple = tuple[np.ndarray, ...]
 
+#: Recorded rows per sample: floats (y, u_cmd, u_app, beta, error, trace P, V/Vf, update
+#: weight, error scale) and integers (mode, adapting, released, gated, fallback).
+_REC_FLOATS = 9
+_REC_INTS = 5
+
 
 class _Group(NamedTuple):
     """Output of one lane group, in the group's lane order."""
@@ -62,6 +70,8 @@ class _Group(NamedTuple):
     acc: NDArray[np.float64]
     last_violation: NDArray[np.int64]
     laws_kept: NDArray[np.int64]
+    gated: NDArray[np.int64]
+    fallbacks: NDArray[np.int64]
     xi: NDArray[np.float64]
     threshold: NDArray[np.float64]
     settle_start: NDArray[np.int64]
@@ -136,12 +146,16 @@ def _run_group(
     max_steps = int(lanes.steps.max())
     if record:
         rec: _Tuple = (
-            np.full((n, 7, max_steps), math.nan),
+            np.full((n, _REC_FLOATS, max_steps), math.nan),
             np.full((n, max_steps, 4), math.nan),
-            np.full((n, 3, max_steps), -1, dtype=np.int64),
+            np.full((n, _REC_INTS, max_steps), -1, dtype=np.int64),
         )
     else:
-        rec = (np.empty((1, 7, 1)), np.empty((1, 1, 4)), np.empty((1, 3, 1), dtype=np.int64))
+        rec = (
+            np.empty((1, _REC_FLOATS, 1)),
+            np.empty((1, 1, 4)),
+            np.empty((1, _REC_INTS, 1), dtype=np.int64),
+        )
     run: Callable[..., None]
     if plant_kind is PlantKind.REDUCED:
         plant: _Tuple = tuple(reduced_lanes(reps, first, cls))
@@ -182,14 +196,21 @@ def _run_group(
     running = lanes.status == kern.RUNNING
     lanes.status[running] = kern.COMPLETED
     lanes.stop[running] = lanes.steps[running]
-    kept = ctrl[10] if indirect else np.zeros(n, dtype=np.int64)
-    traces = _traces(specs, lanes.status, lanes.stop, rec, metrics[0]) if record else None
+    none = np.zeros(n, dtype=np.int64)
+    kept = ctrl[10] if indirect else none
+    gated = none if indirect else ctrl[14][:, kern.S_GATED].copy()
+    fallbacks = none if indirect else ctrl[14][:, kern.S_FALLBACKS].copy()
+    traces = None
+    if record:
+        traces = _traces(specs, lanes.status, lanes.stop, rec, metrics[0], str_lanes=not indirect)
     return _Group(
         lanes.status,
         lanes.stop,
         metrics[5],
         metrics[6],
         kept,
+        gated,
+        fallbacks,
         xi,
         thr,
         metrics[2],
@@ -203,12 +224,22 @@ def _traces(
     stop: NDArray[np.int64],
     rec: _Tuple,
     q0: NDArray[np.float64],
+    *,
+    str_lanes: bool,
 ) -> list[LaneTrace]:
     rec_f, rec_theta, rec_i = rec
     out = []
     for k, s in enumerate(specs):
         n = s.steps
         f, th, ii = rec_f[k, :, :n], rec_theta[k, :n], rec_i[k, :, :n]
+        guards = None
+        if str_lanes:
+            guards = SafeguardTrace(
+                gated=ii[3] == 1,
+                fallback=ii[4] == 1,
+                update_weight=f[7].copy(),
+                error_scale=f[8].copy(),
+            )
         result = ClosedLoopResult(
             t=np.arange(n) * s.dt,
             y=f[0].copy(),
@@ -227,7 +258,7 @@ def _traces(
             diverged=int(status[k]) != LaneStatus.COMPLETED,
             dt=s.dt,
         )
-        out.append(LaneTrace(result, LaneStatus(int(status[k])), int(stop[k])))
+        out.append(LaneTrace(result, LaneStatus(int(status[k])), int(stop[k]), guards))
     return out
 
 
@@ -282,6 +313,8 @@ def simulate_batch(
     acc = np.zeros((n, 8))
     last_violation = np.full(n, -1, dtype=np.int64)
     kept = np.zeros(n, dtype=np.int64)
+    gated = np.zeros(n, dtype=np.int64)
+    fallbacks = np.zeros(n, dtype=np.int64)
     xi = np.zeros(n)
     thr = np.zeros(n)
     settle_start = np.zeros(n, dtype=np.int64)
@@ -291,6 +324,7 @@ def simulate_batch(
         sel = np.array(idx)
         status[sel], stop[sel], acc[sel] = g.status, g.stop, g.acc
         last_violation[sel], kept[sel] = g.last_violation, g.laws_kept
+        gated[sel], fallbacks[sel] = g.gated, g.fallbacks
         xi[sel], thr[sel], settle_start[sel] = g.xi, g.threshold, g.settle_start
         if g.traces is not None:
             for k, tr in zip(idx, g.traces, strict=True):
@@ -302,6 +336,8 @@ def simulate_batch(
         acc=acc,
         last_violation=last_violation,
         kept=kept,
+        gated=gated,
+        fallbacks=fallbacks,
         xi=xi,
         thr=thr,
         e=settle_start,
@@ -319,6 +355,8 @@ def _result(
     acc: NDArray[np.float64],
     last_violation: NDArray[np.int64],
     kept: NDArray[np.int64],
+    gated: NDArray[np.int64],
+    fallbacks: NDArray[np.int64],
     xi: NDArray[np.float64],
     thr: NDArray[np.float64],
     e: NDArray[np.int64],
@@ -358,5 +396,7 @@ def _result(
         settle_event_time=e * dt,
         settle_threshold=thr,
         laws_kept=kept,
+        gated_samples=gated,
+        fallbacks=fallbacks,
         traces=tuple(t for t in traces if t is not None) if record else None,
     )

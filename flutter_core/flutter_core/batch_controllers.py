@@ -3,7 +3,9 @@
 * :func:`str_lanes` -- :class:`~flutter_core.selftuner.SelfTuningRegulator` in any mode:
   ``theta~_0``, ``P~_0`` (:func:`~flutter_core.selftuner.initial_covariance`: steady-state,
   appendix or diagonal), ``b0_bar``, ``g0_bar``, the trace bound, the actuator limit, the
-  release schedule's floor, the mode-switch and release-signal samples.
+  release schedule's floor, the mode-switch and release-signal samples, and the settings
+  and start state of its safeguards (plausibility gate, robust error scale, health monitor)
+  and of the lane's sensor spike.
 * :func:`indirect_lanes` -- :class:`~flutter_core.indirect.IndirectAdaptiveGmv`: its initial
   estimate, covariance and trace bound are read from a scalar instance.
 
@@ -19,10 +21,12 @@ from collections.abc import Sequence
 import numpy as np
 from numpy.typing import NDArray
 
+from . import batch_kernels as kern
 from .batch_kernels import MODE_FIXED_GAIN, MODE_OPEN_LOOP
 from .batch_spec import ControllerKind, LaneSpec
 from .indirect import IndirectAdaptiveGmv
 from .models import innovation_model
+from .robust import MAD_CONSISTENCY
 from .selftuner import ControllerMode, StrConfig, initial_covariance
 
 __all__ = [
@@ -55,16 +59,62 @@ def _theta0(config: StrConfig) -> tuple[float, float, float, float]:
     return config.initial_theta
 
 
+@functools.cache
+def _error_scale0(config: StrConfig) -> float:
+    return config.error_scale0
+
+
 def _index(value: int | None) -> int:
     return -1 if value is None else int(value)
+
+
+def _guard_row(spec: LaneSpec, config: StrConfig) -> tuple[float, ...]:
+    """``guard[k]``: the safeguards' float settings (columns ``batch_kernels.G_*``)."""
+    health = config.health
+    limits = (math.nan,) * 3 if health is None else (
+        health.theta_limit, health.error_limit, health.pole_limit
+    )  # fmt: skip
+    row = [math.nan] * kern.GUARD_COLUMNS
+    row[kern.G_Q0] = config.q0_bar
+    row[kern.G_Y_LIMIT] = config.y_limit
+    # PlausibilityGate's own product rate_limit * dt, the bound on one sample's step.
+    row[kern.G_STEP_BOUND] = float(config.rate_limit) * float(config.dt)
+    row[kern.G_HUBER_K] = config.huber_k
+    row[kern.G_REJECT_K] = config.reject_k
+    row[kern.G_THETA_LIMIT], row[kern.G_ERROR_LIMIT], row[kern.G_POLE_LIMIT] = limits
+    row[kern.G_SPIKE] = 0.0 if spec.sensor_spike is None else spec.sensor_spike[1]
+    return tuple(row)
+
+
+def _iguard_row(spec: LaneSpec, config: StrConfig) -> tuple[int, ...]:
+    """``iguard[k]``: the safeguards' integer settings (columns ``batch_kernels.GI_*``)."""
+    health = config.health
+    row = [0] * kern.IGUARD_COLUMNS
+    row[kern.GI_WINDOW] = int(config.scale_window)
+    row[kern.GI_HEALTH] = 0 if health is None else 1
+    row[kern.GI_DWELL] = 0 if health is None else health.good_dwell
+    row[kern.GI_RECOVERY] = 0 if health is None else health.recovery_samples
+    row[kern.GI_SPIKE_AT] = -1 if spec.sensor_spike is None else spec.sensor_spike[0]
+    return tuple(row)
 
 
 def str_lanes(specs: Sequence[LaneSpec]) -> tuple[np.ndarray, ...]:
     """STR lane arrays in the order of the kernels' ``ctrl`` tuple.
 
     ``(mode, index, hist, release_step, par, theta, p, theta0, switch_index,
-    release_signal, trace_limit)`` with ``hist[k] = (y1, y2, u1, u2, u3)`` and
-    ``par[k] = (g0_bar, b0_bar, actuator_limit, beta, release_beta_min)``.
+    release_signal, trace_limit, guard, iguard, p0, istate, fstate, window, good)`` with
+    ``hist[k] = (y1, y2, u1, u2, u3)``, ``par[k] = (g0_bar, b0_bar, actuator_limit, beta,
+    release_beta_min)``, the safeguards' settings ``guard``, ``iguard`` and state ``istate``,
+    ``fstate``, the error window ``window[k, W_*]`` as wide as the largest
+    ``scale_window`` (columns and rows: :mod:`~flutter_core.batch_kernels`), and
+    ``good[k] = (confirmed, candidate)`` theta of the health monitor.
+
+    Every start value is the scalar STR's: ``P~_0`` symmetrised as
+    :class:`~flutter_core.rls.RecursiveLeastSquares` stores it (also the health monitor's
+    restart covariance), the gate with no accepted sample, the error window full of
+    ``error_scale0 / 1.4826`` and the scale ``error_scale0``
+    (:class:`~flutter_core.robust.RobustErrorScale`), the design ``theta~_0`` as the
+    fallback theta and no candidate (:class:`~flutter_core.str_health.HealthMonitor`).
     """
     n = len(specs)
     cfgs = [s.str_config() for s in specs]
@@ -74,7 +124,8 @@ def str_lanes(specs: Sequence[LaneSpec]) -> tuple[np.ndarray, ...]:
         dtype=float,
     ).reshape(n, 5)
     theta0 = np.array([_theta0(c) for c in cfgs], dtype=float).reshape(n, 4)
-    p = np.array([_p0(c) for c in cfgs], dtype=float).reshape(n, 4, 4)
+    p0 = np.array([_p0(c) for c in cfgs], dtype=float).reshape(n, 4, 4)
+    p0 = 0.5 * (p0 + p0.transpose(0, 2, 1))  # RecursiveLeastSquares._matrix
     switch = np.array([_index(s.switch_index) for s in specs], dtype=np.int64)
     signal = np.array(
         [_index(s.release_index) if s.signal_release else -1 for s in specs], dtype=np.int64
@@ -82,6 +133,25 @@ def str_lanes(specs: Sequence[LaneSpec]) -> tuple[np.ndarray, ...]:
     limit = np.array(
         [math.inf if c.trace_limit is None else c.trace_limit for c in cfgs], dtype=float
     )
+    guard = np.array(
+        [_guard_row(s, c) for s, c in zip(specs, cfgs, strict=True)], dtype=float
+    ).reshape(n, kern.GUARD_COLUMNS)
+    iguard = np.array(
+        [_iguard_row(s, c) for s, c in zip(specs, cfgs, strict=True)], dtype=np.int64
+    ).reshape(n, kern.IGUARD_COLUMNS)
+    istate = np.zeros((n, kern.ISTATE_COLUMNS), dtype=np.int64)
+    fstate = np.zeros((n, kern.FSTATE_COLUMNS))
+    width = max(int(c.scale_window) for c in cfgs)
+    window = np.full((n, kern.WINDOW_ROWS, width), math.inf)
+    for k, c in enumerate(cfgs):
+        scale0 = _error_scale0(c)
+        fstate[k, kern.F_SCALE] = scale0  # the window's median gives it from the first push
+        v0 = scale0 / MAD_CONSISTENCY
+        w = int(c.scale_window)
+        window[k, kern.W_VALUE, :w] = v0
+        window[k, kern.W_REJECT, :w] = c.reject_k * (MAD_CONSISTENCY * v0)
+        window[k, kern.W_HUBER, :w] = c.huber_k * (MAD_CONSISTENCY * v0)
+    good = np.repeat(theta0[:, None, :], 2, axis=1)
     return (
         mode,
         np.zeros(n, dtype=np.int64),
@@ -89,11 +159,18 @@ def str_lanes(specs: Sequence[LaneSpec]) -> tuple[np.ndarray, ...]:
         np.full(n, -1, dtype=np.int64),
         par,
         theta0.copy(),
-        p,
+        p0.copy(),
         theta0,
         switch,
         signal,
         limit,
+        guard,
+        iguard,
+        p0,
+        istate,
+        fstate,
+        window,
+        good,
     )
 
 

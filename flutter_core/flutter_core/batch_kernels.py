@@ -4,19 +4,55 @@ Every function here is a numba ``@njit`` kernel over lane arrays (shape ``(N,)``
 ``(N, n, n)``; lane ``k`` is row ``k``). A stage loops over the lanes whose status is
 :data:`RUNNING` and repeats, per lane, the floating-point operations of the scalar class it
 stands for, in the same order (``ReducedOrderPlant.advance``, ``FullOrderPlant.advance``,
-``SelfTuningRegulator.step``, ``RecursiveLeastSquares.update``,
+``SelfTuningRegulator.step`` with its safeguards, ``RecursiveLeastSquares.update``,
 ``IndirectAdaptiveGmv.step``). The scalar classes compute their small matrix-vector products
 with BLAS, whose summation order (and fused multiply-adds) depend on the CPU; the kernels sum
 left to right, so a lane agrees with the scalar run to round-off, not bit for bit
-(``docs/batch-simulator.md`` gives the measured differences).
+(``docs/batch-simulator.md`` gives the measured differences). Decisions (gated, gross error,
+Huber weight below 1, fallback) are taken on the same values, so they are the scalar STR's.
 
 The drivers (``run_*_chunk``) call the stages in the order of
 :func:`~flutter_core.simulation.simulate_closed_loop` for a range of samples; the Python loop
 in :mod:`~flutter_core.batch` calls a driver once per block of noise.
 
+**The STR's safeguards** (section "STR safeguards"): :func:`gate_check`
+(:meth:`~flutter_core.plausibility.PlausibilityGate.check`), :func:`robust_decide` and
+:func:`robust_push` (the gross-error check and the Huber weight of
+:meth:`~flutter_core.selftuner.SelfTuningRegulator.step` on the scale of
+:class:`~flutter_core.robust.RobustErrorScale`, and its update), :func:`quadratic_radius`,
+:func:`health_reason` and :func:`health_observe` (:func:`~flutter_core.gmv.quadratic_radius`
+with its ``cmath`` values, :meth:`~flutter_core.str_health.HealthMonitor.assess` and
+:meth:`~flutter_core.str_health.HealthMonitor.observe`). Their settings and state are rows of
+small arrays with the columns named there. The functions a stage inlines take and return
+numbers, not arrays: an array bound inside an inlined function with branches costs two
+atomic reference-count operations per call, which in the loop over lanes was half the cost
+of the safeguards (measured: the health monitor's rule 33 ns per lane-sample with arrays,
+under 2 ns without).
+
+**The median is compared, not computed.** The scale is ``s = 1.4826 m`` with ``m`` the median
+of the last ``n`` values ``|e|``; a step needs it for two comparisons, ``|e| > reject_k s``
+(every step) and ``|e| <= huber_k s`` (weight 1; every adaptive step). For an odd ``n``,
+``m`` is one of the window's values, and ``H(v) = huber_k (1.4826 v)``, rounded as the
+scalar code rounds it, is non-decreasing in ``v``; so ``|e| > H(m)`` exactly when more than
+``n // 2`` of the window's values ``v`` have ``H(v) < |e|``. Each value's thresholds are
+computed once, when it enters the window, and a decision is a count over ``n`` numbers. The
+median itself is computed (by sorting a copy) only where its value is used: a weight below 1
+(3 % of the adaptive steps), a NaN error, and a recorded trace. Keeping the window sorted
+instead cost 30 ns per lane-sample, a third of the batch's budget. The scale is
+``1.4826 m`` of the current window only while every value in it is finite and positive and
+``n`` is odd (``S_LAZY``); otherwise (at the start, whose scale is the design's
+``error_scale0``; a window with a non-finite or zero error, whose median may be invalid and
+then leave the scale as it was; an even ``n``) the scale is kept in ``fstate[k, F_SCALE]`` and
+updated from the sorted window at every push, as the scalar class does.
+
+**One module.** numba's on-disk cache (``cache=True``) is invalidated by a change of the
+function's own source file only: a driver here that calls a kernel of another module keeps
+its compiled copy of the old kernel. Every kernel the drivers call is therefore in this file.
+
 Lane status codes: :data:`RUNNING`, :data:`COMPLETED`, :data:`DIVERGED`,
-:data:`ESTIMATOR_FAILED` (the RLS update overflowed; the scalar class raises
-:class:`~flutter_core.errors.FlutterCoreError` there).
+:data:`ESTIMATOR_FAILED` (the indirect controller's RLS update overflowed; the scalar class
+raises :class:`~flutter_core.errors.FlutterCoreError` there; the STR answers an overflow
+with its health monitor and never stops).
 """
 
 # ruff: noqa: PLR0917
@@ -30,6 +66,8 @@ from numba import njit
 
 from . import flight as _flight
 from .full_order import GUST_SCALE_LENGTH
+from .robust import MAD_CONSISTENCY
+from .str_health import HealthReason
 
 __all__ = [
     "COMPLETED",
@@ -40,8 +78,16 @@ __all__ = [
     "MODE_OPEN_LOOP",
     "RUNNING",
     "full_order_matrices",
+    "gate_check",
+    "health_observe",
+    "health_reason",
+    "huber_weight",
+    "lane_scale",
+    "quadratic_radius",
     "reduced_coefficients",
     "rls_update",
+    "robust_decide",
+    "robust_push",
     "run_full_indirect_chunk",
     "run_full_str_chunk",
     "run_reduced_indirect_chunk",
@@ -62,8 +108,10 @@ MODE_ADAPTIVE = 2
 #: ``IndirectAdaptiveGmv._WARMUP``).
 WARMUP = 3
 
-#: Lanes advanced together through a block of samples (their state stays in cache).
-LANE_BLOCK = 128
+#: Lanes advanced together through a block of samples (their state stays in cache). A
+#: safeguarded STR lane holds about 2 KiB, so 32 lanes stay in a 48 KiB L1 cache: measured
+#: 5-10 % faster than 128 lanes on both plants (bench_batch.py, 2026-12-16).
+LANE_BLOCK = 32
 
 # The flight-condition map of flight.modal_parameters_at, as the same floats.
 _REF_RATIO = _flight.REFERENCE_SPEED_RATIO
@@ -115,7 +163,7 @@ def reduced_coefficients(
     return a1, a2, b0, -b0
 
 
-@njit(cache=True)
+@njit(cache=True, _nrt=False)
 def _reduced_class_table(
     s0: int,
     s1: int,
@@ -152,7 +200,7 @@ def _reduced_class_table(
             table[c, j, 5] = 1.0 if rel else 0.0
 
 
-@njit(cache=True)
+@njit(cache=True, _nrt=False)
 def _lane_conditions(
     k0: int,
     k1: int,
@@ -171,7 +219,7 @@ def _lane_conditions(
         lane_rel[k] = released[cls[k]] != 0
 
 
-@njit(cache=True)
+@njit(cache=True, _nrt=False)
 def full_order_matrices(
     k: int,
     r_in: float,
@@ -220,7 +268,7 @@ def full_order_matrices(
     scal[k, 2] = gust_rms * math.sqrt(1.0 - phi_g**2)
 
 
-@njit(cache=True)
+@njit(cache=True, _nrt=False)
 def _full_class_conditions(
     i: int,
     classes: np.ndarray,
@@ -277,7 +325,7 @@ def _full_class_conditions(
 
 
 # -- plants --------------------------------------------------------------------------------
-@njit(cache=True)
+@njit(cache=True, _nrt=False)
 def _reduced_advance(
     k0: int,
     k1: int,
@@ -304,7 +352,7 @@ def _reduced_advance(
         state[k, 0], state[k, 1], state[k, 2], state[k, 3] = y_next, y, uk, v
 
 
-@njit(cache=True)
+@njit(cache=True, _nrt=False)
 def _full_advance(
     k0: int,
     k1: int,
@@ -345,7 +393,7 @@ def _full_advance(
 
 
 # -- divergence ----------------------------------------------------------------------------
-@njit(cache=True)
+@njit(cache=True, _nrt=False)
 def _check_lanes(
     k0: int,
     k1: int,
@@ -372,58 +420,130 @@ def _check_lanes(
 
 # -- estimator -----------------------------------------------------------------------------
 @njit(cache=True, inline="always")
+def _sum16(
+    a0: float, a1: float, a2: float, a3: float, a4: float, a5: float, a6: float, a7: float,
+    a8: float, a9: float, a10: float, a11: float, a12: float, a13: float, a14: float,
+    a15: float,
+) -> float:  # fmt: skip
+    """numpy's ``sum`` of 16 contiguous values (its pairwise order: 8 accumulators, a tree)."""
+    r0, r1, r2, r3 = a0 + a8, a1 + a9, a2 + a10, a3 + a11
+    r4, r5, r6, r7 = a4 + a12, a5 + a13, a6 + a14, a7 + a15
+    return ((r0 + r1) + (r2 + r3)) + ((r4 + r5) + (r6 + r7))
+
+
+@njit(cache=True)
+def _numpy_sum(a: np.ndarray, n: int) -> float:
+    """numpy's ``sum`` of ``a[:n]``, ``n <= 128`` (``pairwise_sum``: same order, same value)."""
+    if n < 8:
+        res = 0.0
+        for i in range(n):
+            res += a[i]
+        return res
+    r = np.empty(8)
+    for j in range(8):
+        r[j] = a[j]
+    i = 8
+    while i < n - n % 8:
+        for j in range(8):
+            r[j] += a[i + j]
+        i += 8
+    res = ((r[0] + r[1]) + (r[2] + r[3])) + ((r[4] + r[5]) + (r[6] + r[7]))
+    while i < n:
+        res += a[i]
+        i += 1
+    return res
+
+
+@njit(cache=True, inline="always")
 def _rls_update4(
-    k: int,
-    theta: np.ndarray,
-    p: np.ndarray,
-    x: np.ndarray,
+    p: tuple,
+    theta: tuple[float, float, float, float],
+    x: tuple[float, float, float, float],
     target: float,
+    e: float,
     b: float,
     q: float,
     limit: float,
-) -> tuple[float, bool]:
-    """:func:`rls_update` for one lane with ``n = 4``, written out (the STR's estimator)."""
-    p00, p01, p02, p03 = p[k, 0, 0], p[k, 0, 1], p[k, 0, 2], p[k, 0, 3]
-    p10, p11, p12, p13 = p[k, 1, 0], p[k, 1, 1], p[k, 1, 2], p[k, 1, 3]
-    p20, p21, p22, p23 = p[k, 2, 0], p[k, 2, 1], p[k, 2, 2], p[k, 2, 3]
-    p30, p31, p32, p33 = p[k, 3, 0], p[k, 3, 1], p[k, 3, 2], p[k, 3, 3]
-    x0, x1, x2, x3 = x[k, 0], x[k, 1], x[k, 2], x[k, 3]
-    t0, t1, t2, t3 = theta[k, 0], theta[k, 1], theta[k, 2], theta[k, 3]
+) -> tuple[bool, tuple[float, float, float, float], tuple]:
+    """:meth:`RecursiveLeastSquares.update` with ``n = 4``, written out on numbers.
+
+    ``p`` is ``P`` row by row (16 values), ``e = target - x' theta`` the caller's (the STR's
+    a-priori error, the same product). Returns ``(ok, theta, P)`` with the new ``P``'s upper
+    triangle row by row (10 values). The operations are the scalar update's, in its order:
+    ``qpx = P x`` (times ``q`` unless ``q == 1``), ``denom = beta + x' qpx``,
+    ``K = qpx / denom``, ``theta + K e``, ``(P - K (P x)') / beta`` symmetrised as
+    ``0.5 (M + M')``, the trace bound, and the checks (finite data, ``0 < q <= 1``,
+    ``denom > 0``, finite sums). ``ok`` False: the scalar class raises, and the caller keeps
+    its ``theta`` and ``P``. (Numbers, not arrays: an array bound in an inlined function
+    costs atomic reference counts in the lane loop.)
+    """
+    p00, p01, p02, p03, p10, p11, p12, p13, p20, p21, p22, p23, p30, p31, p32, p33 = p
+    x0, x1, x2, x3 = x
+    good = (
+        math.isfinite(target)
+        and math.isfinite(x0)
+        and math.isfinite(x1)
+        and math.isfinite(x2)
+        and math.isfinite(x3)
+        and 0.0 < q <= 1.0
+    )
     px0 = p00 * x0 + p01 * x1 + p02 * x2 + p03 * x3
     px1 = p10 * x0 + p11 * x1 + p12 * x2 + p13 * x3
     px2 = p20 * x0 + p21 * x1 + p22 * x2 + p23 * x3
     px3 = p30 * x0 + p31 * x1 + p32 * x2 + p33 * x3
-    denom = b + q * (x0 * px0 + x1 * px1 + x2 * px2 + x3 * px3)
-    e = target - (x0 * t0 + x1 * t1 + x2 * t2 + x3 * t3)
-    qd = q / denom
-    g0, g1, g2, g3 = qd * px0, qd * px1, qd * px2, qd * px3
-    t0, t1, t2, t3 = t0 + g0 * e, t1 + g1 * e, t2 + g2 * e, t3 + g3 * e
-    ib = 1.0 / b
-    d00 = (p00 - g0 * px0) * ib
-    d11 = (p11 - g1 * px1) * ib
-    d22 = (p22 - g2 * px2) * ib
-    d33 = (p33 - g3 * px3) * ib
-    s01 = 0.5 * ((p01 - g0 * px1) * ib + (p10 - g1 * px0) * ib)
-    s02 = 0.5 * ((p02 - g0 * px2) * ib + (p20 - g2 * px0) * ib)
-    s03 = 0.5 * ((p03 - g0 * px3) * ib + (p30 - g3 * px0) * ib)
-    s12 = 0.5 * ((p12 - g1 * px2) * ib + (p21 - g2 * px1) * ib)
-    s13 = 0.5 * ((p13 - g1 * px3) * ib + (p31 - g3 * px1) * ib)
-    s23 = 0.5 * ((p23 - g2 * px3) * ib + (p32 - g3 * px2) * ib)
+    if q == 1.0:
+        q0, q1, q2, q3 = px0, px1, px2, px3
+    else:
+        q0, q1, q2, q3 = px0 * q, px1 * q, px2 * q, px3 * q
+    denom = b + (x0 * q0 + x1 * q1 + x2 * q2 + x3 * q3)
+    g0, g1, g2, g3 = q0 / denom, q1 / denom, q2 / denom, q3 / denom
+    t0 = theta[0] + g0 * e
+    t1 = theta[1] + g1 * e
+    t2 = theta[2] + g2 * e
+    t3 = theta[3] + g3 * e
+    # M = (P - K (P x)') / beta; P <- 0.5 (M + M').
+    d00 = (p00 - g0 * px0) / b
+    d11 = (p11 - g1 * px1) / b
+    d22 = (p22 - g2 * px2) / b
+    d33 = (p33 - g3 * px3) / b
+    d00, d11, d22, d33 = 0.5 * (d00 + d00), 0.5 * (d11 + d11), 0.5 * (d22 + d22), 0.5 * (d33 + d33)
+    s01 = 0.5 * ((p01 - g0 * px1) / b + (p10 - g1 * px0) / b)
+    s02 = 0.5 * ((p02 - g0 * px2) / b + (p20 - g2 * px0) / b)
+    s03 = 0.5 * ((p03 - g0 * px3) / b + (p30 - g3 * px0) / b)
+    s12 = 0.5 * ((p12 - g1 * px2) / b + (p21 - g2 * px1) / b)
+    s13 = 0.5 * ((p13 - g1 * px3) / b + (p31 - g3 * px1) / b)
+    s23 = 0.5 * ((p23 - g2 * px3) / b + (p32 - g3 * px2) / b)
     trace = d00 + d11 + d22 + d33
-    scale = limit / trace if trace > limit else 1.0
-    total = trace + 2.0 * (s01 + s02 + s03 + s12 + s13 + s23)
-    if not (denom > 0.0 and math.isfinite(t0 + t1 + t2 + t3) and math.isfinite(total * scale)):
-        return e, False
-    if scale != 1.0:
-        d00, d11, d22, d33 = d00 * scale, d11 * scale, d22 * scale, d33 * scale
-        s01, s02, s03 = s01 * scale, s02 * scale, s03 * scale
-        s12, s13, s23 = s12 * scale, s13 * scale, s23 * scale
-    theta[k, 0], theta[k, 1], theta[k, 2], theta[k, 3] = t0, t1, t2, t3
+    if trace > limit:
+        sc = limit / trace
+        d00, d11, d22, d33 = d00 * sc, d11 * sc, d22 * sc, d33 * sc
+        s01, s02, s03 = s01 * sc, s02 * sc, s03 * sc
+        s12, s13, s23 = s12 * sc, s13 * sc, s23 * sc
+    total = _sum16(d00, s01, s02, s03, s01, d11, s12, s13, s02, s12, d22, s23, s03, s13, s23, d33)
+    ok = good and denom > 0.0 and math.isfinite(t0 + t1 + t2 + t3) and math.isfinite(total)
+    return ok, (t0, t1, t2, t3), (d00, s01, s02, s03, d11, s12, s13, d22, s23, d33)
+
+
+@njit(cache=True, inline="always")
+def _p4(p: np.ndarray, k: int) -> tuple:
+    """Lane ``k``'s 4 x 4 ``P`` row by row (straight-line: no reference counts remain)."""
+    return (
+        p[k, 0, 0], p[k, 0, 1], p[k, 0, 2], p[k, 0, 3],
+        p[k, 1, 0], p[k, 1, 1], p[k, 1, 2], p[k, 1, 3],
+        p[k, 2, 0], p[k, 2, 1], p[k, 2, 2], p[k, 2, 3],
+        p[k, 3, 0], p[k, 3, 1], p[k, 3, 2], p[k, 3, 3],
+    )  # fmt: skip
+
+
+@njit(cache=True, inline="always")
+def _store4(theta: np.ndarray, p: np.ndarray, k: int, th: tuple, up: tuple) -> None:
+    """Write :func:`_rls_update4`'s ``theta`` and symmetric ``P`` into lane ``k``."""
+    d00, s01, s02, s03, d11, s12, s13, d22, s23, d33 = up
+    theta[k, 0], theta[k, 1], theta[k, 2], theta[k, 3] = th
     p[k, 0, 0], p[k, 0, 1], p[k, 0, 2], p[k, 0, 3] = d00, s01, s02, s03
     p[k, 1, 0], p[k, 1, 1], p[k, 1, 2], p[k, 1, 3] = s01, d11, s12, s13
     p[k, 2, 0], p[k, 2, 1], p[k, 2, 2], p[k, 2, 3] = s02, s12, d22, s23
     p[k, 3, 0], p[k, 3, 1], p[k, 3, 2], p[k, 3, 3] = s03, s13, s23, d33
-    return e, True
 
 
 @njit(cache=True)
@@ -450,9 +570,11 @@ def rls_update(
         \theta \leftarrow \theta + K e,\quad P \leftarrow \frac{P - K (P x)^T}{\beta},
 
     symmetrised, then scaled to ``trace_limit`` if its trace exceeds it (``inf``: no bound).
-    The weight ``q = weight[k]`` is 1 for the paper's RLS (the operations are then exactly
-    those of :meth:`~flutter_core.rls.RecursiveLeastSquares.update`); a robust (Huber)
-    update passes ``q <= 1``.
+    The operations are those of :meth:`~flutter_core.rls.RecursiveLeastSquares.update`, in
+    its order (``q P x`` as ``(P x) q`` unless ``q == 1``, the gain divided by the
+    denominator, ``P`` divided by ``beta``), and so are its refusals: a non-finite datum, a
+    weight outside ``(0, 1]``, or an overflow leave the lane unchanged with ``ok[k] = False``
+    where the scalar class raises.
 
     Parameters
     ----------
@@ -467,7 +589,7 @@ def rls_update(
     beta : ndarray, shape (N,)
         Forgetting factors in ``(0, 1]``.
     weight : ndarray, shape (N,)
-        Per-lane datum weights ``q`` in ``[0, 1]``.
+        Per-lane datum weights ``q`` in ``(0, 1]``.
     trace_limit : ndarray, shape (N,)
         Wind-up bounds (``inf``: off).
     mask : ndarray of bool, shape (N,)
@@ -475,8 +597,9 @@ def rls_update(
     error : ndarray, shape (N,)
         Out: a-priori errors ``y - x' theta`` of the updated lanes.
     ok : ndarray of bool, shape (N,)
-        Out: ``False`` where the update overflowed; that lane's ``theta`` and ``P`` are left
-        unchanged (the scalar class raises :class:`~flutter_core.errors.FlutterCoreError`).
+        Out: ``False`` where the scalar class raises
+        (:class:`~flutter_core.errors.FlutterCoreError`); that lane's ``theta`` and ``P``
+        are left unchanged.
     work : ndarray, shape (2, n, n)
         Scratch space.
     """
@@ -485,66 +608,483 @@ def rls_update(
     gain = work[0, 1]
     th = work[0, 2]
     pn = work[1]
+    flat = pn.reshape(n * n)
     for k in range(k0, k1):
         if not mask[k]:
             continue
-        if n == 4:  # the STR: unrolled, in registers (same operations as below)
-            error[k], ok[k] = _rls_update4(
-                k, theta, p, x, target[k], beta[k], weight[k], trace_limit[k]
-            )
-            continue
-        b = beta[k]
-        q = weight[k]
-        xpx = 0.0
-        for a in range(n):
-            acc = 0.0
-            for c in range(n):
-                acc += p[k, a, c] * x[k, c]
-            px[a] = acc
-            xpx += x[k, a] * acc
-        denom = b + q * xpx
         pred = 0.0
         for a in range(n):
             pred += x[k, a] * theta[k, a]
         e = target[k] - pred
         error[k] = e
+        if n == 4:  # the STR: unrolled, in registers (same operations as below)
+            th4 = (theta[k, 0], theta[k, 1], theta[k, 2], theta[k, 3])
+            x4 = (x[k, 0], x[k, 1], x[k, 2], x[k, 3])
+            good, th4, up = _rls_update4(
+                _p4(p, k), th4, x4, target[k], e, beta[k], weight[k], trace_limit[k]
+            )
+            ok[k] = good
+            if good:
+                _store4(theta, p, k, th4, up)
+            continue
+        finite = math.isfinite(target[k])
+        for a in range(n):
+            finite = finite and math.isfinite(x[k, a])
+        q = weight[k]
+        if not (finite and 0.0 < q <= 1.0):
+            ok[k] = False
+            continue
+        b = beta[k]
+        for a in range(n):
+            acc = 0.0
+            for c in range(n):
+                acc += p[k, a, c] * x[k, c]
+            px[a] = acc
+        xqpx = 0.0
+        for a in range(n):
+            gain[a] = px[a] if q == 1.0 else px[a] * q  # qpx, then the gain in place
+            xqpx += x[k, a] * gain[a]
+        denom = b + xqpx
         # theta and P into scratch first: a failed update leaves the lane unchanged.
         th_sum = 0.0
-        qd = q / denom
         for a in range(n):
-            gain[a] = qd * px[a]
+            gain[a] = gain[a] / denom
             th[a] = theta[k, a] + gain[a] * e
             th_sum += th[a]
-        # (P - K (P x)') / beta, symmetrised as 0.5 (M + M'); one division for 1/beta.
-        inv_b = 1.0 / b
+        # M = (P - K (P x)') / beta, symmetrised as 0.5 (M + M').
         trace = 0.0
         for a in range(n):
-            d = (p[k, a, a] - gain[a] * px[a]) * inv_b
+            d = (p[k, a, a] - gain[a] * px[a]) / b
+            d = 0.5 * (d + d)
             pn[a, a] = d
             trace += d
             for c in range(a + 1, n):
-                s = 0.5 * (
-                    (p[k, a, c] - gain[a] * px[c]) * inv_b + (p[k, c, a] - gain[c] * px[a]) * inv_b
-                )
+                s = 0.5 * ((p[k, a, c] - gain[a] * px[c]) / b + (p[k, c, a] - gain[c] * px[a]) / b)
                 pn[a, c] = s
                 pn[c, a] = s
-        scale = trace_limit[k] / trace if trace > trace_limit[k] else 1.0
-        p_sum = 0.0
-        for a in range(n):
-            for c in range(n):
-                p_sum += pn[a, c]
-        if not (denom > 0.0 and math.isfinite(th_sum) and math.isfinite(p_sum * scale)):
+        if trace > trace_limit[k]:
+            sc = trace_limit[k] / trace
+            for a in range(n):
+                for c in range(n):
+                    pn[a, c] *= sc
+        if not (denom > 0.0 and math.isfinite(th_sum) and math.isfinite(_numpy_sum(flat, n * n))):
             ok[k] = False
             continue
         ok[k] = True
         for a in range(n):
             theta[k, a] = th[a]
             for c in range(n):
-                p[k, a, c] = pn[a, c] * scale if scale != 1.0 else pn[a, c]
+                p[k, a, c] = pn[a, c]
+
+
+# -- STR safeguards ------------------------------------------------------------------------
+# Per-lane settings, ``guard[k, G_*]`` (floats) and ``iguard[k, GI_*]`` (integers).
+G_Q0 = 0  # q0_bar = lambda'^2 / b0_bar (implied poles)
+G_Y_LIMIT = 1  # gate range [g] (inf: off)
+G_STEP_BOUND = 2  # gate: rate_limit * dt [g per sample] (inf: off)
+G_HUBER_K = 3  # Huber threshold in scales (0: off)
+G_REJECT_K = 4  # gross-error threshold in scales (0: off)
+G_THETA_LIMIT = 5  # health bounds
+G_ERROR_LIMIT = 6
+G_POLE_LIMIT = 7
+G_SPIKE = 8  # sensor spike added to y at sample GI_SPIKE_AT [g]
+GUARD_COLUMNS = 9
+GI_WINDOW = 0  # samples of the median error scale
+GI_HEALTH = 1  # 1: health monitor on
+GI_DWELL = 2  # good_dwell
+GI_RECOVERY = 3  # recovery_samples
+GI_SPIKE_AT = 4  # sample of the sensor spike (-1: none)
+IGUARD_COLUMNS = 5
+
+# The error window, ``window[k, W_*, :n]``.
+#: The last ``n`` values ``|e|`` (non-finite: ``inf``), the oldest at ``istate[k, S_HEAD]``.
+W_VALUE = 0
+#: Each value's gross-error threshold ``reject_k (1.4826 v)``.
+W_REJECT = 1
+#: Each value's Huber threshold ``huber_k (1.4826 v)``.
+W_HUBER = 2
+#: Scratch for sorting a copy of the values.
+W_SORT = 3
+WINDOW_ROWS = 4
+
+# Per-lane integer state, ``istate[k, S_*]``.
+#: Coming steps whose target or regressor holds a substituted or gross sample (0: clean).
+S_TAINTED = 0
+#: Gate: samples since the last accepted one.
+S_SINCE = 1
+#: Gate: 1 once a sample was accepted (``PlausibilityGate._last is not None``).
+S_HAS_LAST = 2
+#: Gate: samples refused so far (``PlausibilityGate.rejected``).
+S_GATED = 3
+#: Robust scale: slot of the oldest value in the window.
+S_HEAD = 4
+#: Health: 1 while the law uses the fallback theta.
+S_FALLBACK = 5
+#: Health: 1 when a candidate theta is held.
+S_HAS_CANDIDATE = 6
+#: Health: healthy steps since the candidate was taken.
+S_HEALTHY_RUN = 7
+#: Health: consecutive healthy shadow steps.
+S_RECOVERY = 8
+#: Health: number of fallbacks so far.
+S_FALLBACKS = 9
+#: Health: :class:`~flutter_core.str_health.HealthReason` value of the last fallback.
+S_REASON = 10
+#: Robust scale: 1 while the scale is 1.4826 times the window's median (module docstring).
+S_LAZY = 11
+#: Robust scale: values in the window that are not finite and positive.
+S_SPECIAL = 12
+ISTATE_COLUMNS = 13
+
+# Per-lane float state, ``fstate[k, F_*]``.
+#: Gate: the last accepted sample.
+F_LAST = 0
+#: Robust scale ``s`` while ``S_LAZY`` is 0.
+F_SCALE = 1
+FSTATE_COLUMNS = 2
+
+# PlausibilityGate verdicts (GateVerdict values).
+GATE_ACCEPTED = 0
+GATE_NON_FINITE = 1
+GATE_OUT_OF_RANGE = 2
+GATE_TOO_FAST = 3
+
+# HealthReason values.
+REASON_NONE = HealthReason.NONE.value
+REASON_UPDATE_FAILED = HealthReason.UPDATE_FAILED.value
+REASON_THETA = HealthReason.THETA.value
+REASON_COVARIANCE = HealthReason.COVARIANCE.value
+REASON_PREDICTION_ERROR = HealthReason.PREDICTION_ERROR.value
+REASON_IMPLIED_POLES = HealthReason.IMPLIED_POLES.value
+
+_MAD = MAD_CONSISTENCY
+#: Complex implied poles with ``c2 <= 0.96 pole_limit^2`` pass the radius check without it.
+_POLE_MARGIN = 0.96
+#: ... where nothing near ``pole_limit^2`` overflows.
+_BIG = 1e300
+
+
+@njit(cache=True, inline="always")
+def gate_check(
+    y: float, y_limit: float, step_bound: float, last: float, has_last: bool, since: int
+) -> tuple[int, float, bool, int]:
+    """:meth:`PlausibilityGate.check`: ``(verdict, last, has_last, since)`` after ``y``.
+
+    ``last`` is the last accepted sample (meaningful when ``has_last``), ``since`` the
+    samples since it; ``step_bound`` is ``rate_limit * dt`` (the gate's own product), so the
+    bound on a step is ``step_bound`` times the samples since the last accepted one.
+    """
+    since += 1
+    if not math.isfinite(y):
+        return GATE_NON_FINITE, last, has_last, since
+    if abs(y) > y_limit:
+        return GATE_OUT_OF_RANGE, last, has_last, since
+    if has_last and abs(y - last) > step_bound * since:
+        return GATE_TOO_FAST, last, has_last, since
+    return GATE_ACCEPTED, y, True, 0
+
+
+@njit(cache=True, inline="always")
+def huber_weight(error: float, scale: float, k: float) -> float:
+    """:func:`~flutter_core.robust.huber_weight`: ``min(1, k scale / |error|)``, 1 if ``k <= 0``."""
+    bound = k * scale
+    if k <= 0.0 or abs(error) <= bound:
+        return 1.0
+    return bound / abs(error)
+
+
+@njit(cache=True, _nrt=False)
+def _window_median(window: np.ndarray, k: int, n: int) -> float:
+    """``RobustErrorScale.update``'s median of lane ``k``'s values (a sorted copy)."""
+    for j in range(n):  # insertion sort into the scratch row
+        v = window[k, W_VALUE, j]
+        c = j
+        while c > 0 and window[k, W_SORT, c - 1] > v:
+            window[k, W_SORT, c] = window[k, W_SORT, c - 1]
+            c -= 1
+        window[k, W_SORT, c] = v
+    h = n // 2
+    if n % 2:
+        return window[k, W_SORT, h]
+    return 0.5 * (window[k, W_SORT, h - 1] + window[k, W_SORT, h])
+
+
+@njit(cache=True, _nrt=False)
+def lane_scale(window: np.ndarray, k: int, n: int, fstate: np.ndarray, istate: np.ndarray) -> float:
+    """Lane ``k``'s current robust scale (``RobustErrorScale.scale``)."""
+    if istate[k, S_LAZY] != 0:
+        return _MAD * _window_median(window, k, n)
+    return fstate[k, F_SCALE]
+
+
+@njit(cache=True, inline="always")
+def _count_below(window: np.ndarray, k: int, row: int, n: int, bound: float) -> int:
+    """How many of lane ``k``'s ``n`` thresholds in ``row`` are below ``bound``."""
+    c = 0
+    for j in range(n):
+        c += window[k, row, j] < bound
+    return c
+
+
+@njit(cache=True, inline="always")
+def robust_decide_lane(
+    k: int,
+    ready: bool,
+    e: float,
+    guard: np.ndarray,
+    iguard: np.ndarray,
+    window: np.ndarray,
+    fstate: np.ndarray,
+    istate: np.ndarray,
+) -> tuple[bool, bool, float]:
+    """The gross-error check, taint count and Huber weight of lane ``k``'s step.
+
+    ``|e| > reject_k s`` (``reject_k > 0``) taints this step and the next two. Returns
+    ``(clean, adapting, weight)``: an untainted step; a clean step of a lane that is
+    ``ready`` (adaptive, past the warm-up); its Huber weight ``min(1, huber_k s / |e|)`` (0
+    without an update). The taint counts down by one. ``s`` is the scale before this step's
+    error enters it.
+
+    While the scale is the window's median (``S_LAZY``), one count decides both comparisons
+    on most steps: with ``0 < huber_k <= reject_k``, ``|e| <= huber_k s`` (no more than
+    ``n // 2`` Huber thresholds below ``|e|``) means weight 1 and ``|e| <= reject_k s``;
+    with ``huber_k = 0`` the count of the gross-error thresholds decides. Otherwise (3 % of
+    the adaptive steps, every NaN error, and ``huber_k > reject_k > 0``) ``s`` itself is
+    computed.
+    """
+    ae = abs(e)
+    reject_k = guard[k, G_REJECT_K]
+    huber_k = guard[k, G_HUBER_K]
+    rejecting = reject_k > 0.0
+    exact = True  # compare with the scale itself
+    rejected = False
+    if istate[k, S_LAZY] == 0:
+        scale = fstate[k, F_SCALE]
+    else:
+        n = iguard[k, GI_WINDOW]
+        h = n // 2
+        if math.isnan(ae):
+            pass  # no count decides for a NaN
+        elif huber_k > 0.0 and (not rejecting or huber_k <= reject_k):
+            # |e| <= huber_k s: weight 1, and |e| <= reject_k s
+            exact = _count_below(window, k, W_HUBER, n, ae) > h
+        elif huber_k <= 0.0:  # weight 1; the count decides the gross error
+            rejected = rejecting and _count_below(window, k, W_REJECT, n, ae) > h
+            exact = False
+        scale = _MAD * _window_median(window, k, n) if exact else math.nan
+    if exact:
+        rejected = rejecting and ae > reject_k * scale
+    tainted = istate[k, S_TAINTED]
+    if rejected:
+        tainted = 3  # a gross error: out of this update and the next two regressors
+    clean = tainted == 0
+    adapt = ready and clean
+    w = 0.0
+    if adapt:
+        w = huber_weight(e, scale, huber_k) if exact else 1.0
+    istate[k, S_TAINTED] = max(0, tainted - 1)
+    return clean, adapt, w
+
+
+@njit(cache=True, inline="always")
+def robust_push_lane(
+    k: int,
+    e: float,
+    guard: np.ndarray,
+    iguard: np.ndarray,
+    window: np.ndarray,
+    fstate: np.ndarray,
+    istate: np.ndarray,
+) -> None:
+    """``RobustErrorScale.update(e)`` of lane ``k`` (a clean step).
+
+    ``|e|`` (non-finite: ``inf``) replaces the oldest value, with its two thresholds. The
+    new scale is ``1.4826 m`` if the median ``m`` is finite and positive, else the old one;
+    it is only computed while the window holds a value that is not finite and positive, or
+    ``n`` is even (module docstring).
+    """
+    v = abs(e) if math.isfinite(e) else math.inf
+    n = iguard[k, GI_WINDOW]
+    head = istate[k, S_HEAD]
+    old = window[k, W_VALUE, head]
+    special = istate[k, S_SPECIAL]
+    special += (0 if (math.isfinite(v) and v > 0.0) else 1) - (
+        0 if (math.isfinite(old) and old > 0.0) else 1
+    )
+    if istate[k, S_LAZY] != 0 and (special > 0 or n % 2 == 0):
+        # The median of the window before this value is the scale to keep if the new
+        # median is not valid.
+        fstate[k, F_SCALE] = _MAD * _window_median(window, k, n)
+        istate[k, S_LAZY] = 0
+    s = _MAD * v
+    window[k, W_VALUE, head] = v
+    window[k, W_REJECT, head] = guard[k, G_REJECT_K] * s
+    window[k, W_HUBER, head] = guard[k, G_HUBER_K] * s
+    istate[k, S_HEAD] = head + 1 if head + 1 < n else 0
+    istate[k, S_SPECIAL] = special
+    if special == 0 and n % 2 == 1:
+        istate[k, S_LAZY] = 1
+    else:
+        mid = _window_median(window, k, n)
+        if math.isfinite(mid) and mid > 0.0:
+            fstate[k, F_SCALE] = _MAD * mid
+
+
+@njit(cache=True, _nrt=False)
+def robust_decide(
+    k0: int,
+    k1: int,
+    status: np.ndarray,
+    ready: np.ndarray,
+    error: np.ndarray,
+    guard: np.ndarray,
+    iguard: np.ndarray,
+    window: np.ndarray,
+    fstate: np.ndarray,
+    istate: np.ndarray,
+    clean: np.ndarray,
+    adapting: np.ndarray,
+    weight: np.ndarray,
+) -> None:
+    """:func:`robust_decide_lane` in every running lane (``status[k] == 0``)."""
+    for k in range(k0, k1):
+        if status[k] == 0:
+            clean[k], adapting[k], weight[k] = robust_decide_lane(
+                k, ready[k], error[k], guard, iguard, window, fstate, istate
+            )
+
+
+@njit(cache=True, _nrt=False)
+def robust_push(
+    k0: int,
+    k1: int,
+    status: np.ndarray,
+    clean: np.ndarray,
+    error: np.ndarray,
+    guard: np.ndarray,
+    iguard: np.ndarray,
+    window: np.ndarray,
+    fstate: np.ndarray,
+    istate: np.ndarray,
+) -> None:
+    """:func:`robust_push_lane` in every running lane with ``clean[k]``."""
+    for k in range(k0, k1):
+        if status[k] == 0 and clean[k]:
+            robust_push_lane(k, error[k], guard, iguard, window, fstate, istate)
+
+
+@njit(cache=True, inline="always")
+def quadratic_radius(c0: float, c1: float, c2: float) -> float:
+    """:func:`~flutter_core.gmv.quadratic_radius` with the values of its complex arithmetic.
+
+    ``cmath.sqrt`` of a real ``d`` is ``(sqrt(d), 0)`` for ``d >= 0`` and ``(0, sqrt(-d))``
+    otherwise; the complex division by the real ``2 c0`` divides each part, and ``abs`` is
+    libm's ``hypot``, which ``math.hypot`` compiles to.
+    """
+    if c0 == 0.0:
+        return math.inf
+    d = c1 * c1 - 4.0 * c0 * c2
+    den = 2.0 * c0
+    if d >= 0.0:
+        s = math.sqrt(d)
+        return max(abs((-c1 + s) / den), abs((-c1 - s) / den))
+    return math.hypot(-c1 / den, math.sqrt(-d) / den)
+
+
+@njit(cache=True, inline="always")
+def _bounded(v: float, limit: float) -> bool:
+    return math.isfinite(v) and abs(v) <= limit
+
+
+@njit(cache=True, inline="always")
+def _positive(v: float) -> bool:
+    return math.isfinite(v) and v > 0.0
+
+
+@njit(cache=True, inline="always")
+def health_reason(
+    ok: bool,
+    theta: tuple[float, float, float, float],
+    p_diagonal: tuple[float, float, float, float],
+    error: float,
+    q0: float,
+    g0: float,
+    theta_limit: float,
+    error_limit: float,
+    pole_limit: float,
+) -> int:
+    """:meth:`HealthMonitor.assess` after an adaptive step: the first failed check's reason.
+
+    The implied pole radius (:func:`~flutter_core.str_health.implied_pole_radius`) is only
+    computed when every earlier check passed: its value decides nothing otherwise.
+    """
+    if not ok:
+        return REASON_UPDATE_FAILED
+    t0, t1, t2, t3 = theta
+    lim = theta_limit
+    if not (_bounded(t0, lim) and _bounded(t1, lim) and _bounded(t2, lim) and _bounded(t3, lim)):
+        return REASON_THETA
+    d0, d1, d2, d3 = p_diagonal
+    if not (_positive(d0) and _positive(d1) and _positive(d2) and _positive(d3)):
+        return REASON_COVARIANCE
+    if not abs(error) <= error_limit:
+        return REASON_PREDICTION_ERROR
+    c1 = t2 - q0 * t0 / g0
+    c2 = t3 - q0 * t1 / g0
+    # Complex poles of modulus sqrt(c2) (to a few ulps, hypot's included), 2 % inside the
+    # bound, pass without libm's hypot, the costliest part of the checks.
+    inside = c1 * c1 - 4.0 * c2 < 0.0 and c2 <= _POLE_MARGIN * pole_limit * pole_limit <= _BIG
+    if not (inside or quadratic_radius(1.0, c1, c2) <= pole_limit):
+        return REASON_IMPLIED_POLES
+    return REASON_NONE
+
+
+# What the caller does to its thetas after HealthMonitor.observe (health_observe's action).
+#: Nothing.
+KEEP = 0
+#: Restart the estimator at the confirmed theta with P0.
+RESTART = 1
+#: Take the current estimate as the candidate.
+TAKE_CANDIDATE = 2
+#: Confirm the candidate (it becomes the fallback theta), then take the estimate as candidate.
+CONFIRM = 3
+
+
+@njit(cache=True, inline="always")
+def health_observe(
+    reason: int,
+    state: tuple[int, int, int, int, int, int],
+    good_dwell: int,
+    recovery_samples: int,
+) -> tuple[int, tuple[int, int, int, int, int, int]]:
+    """:meth:`HealthMonitor.observe`: ``(action, state)`` after one adaptive step.
+
+    ``state = (fallback, has_candidate, healthy_run, recovery, fallbacks, reason)`` (the
+    columns ``S_FALLBACK ... S_REASON``). The thetas are the caller's: the action tells what
+    to do with them (:data:`KEEP`, :data:`RESTART`, :data:`TAKE_CANDIDATE`,
+    :data:`CONFIRM`); :data:`RESTART` is the scalar method's True.
+    """
+    fallback, has_candidate, run, recovery, fallbacks, last = state
+    if reason != REASON_NONE:
+        if fallback == 0:
+            fallback = 1
+            fallbacks += 1
+        return RESTART, (fallback, 0, 0, 0, fallbacks, reason)
+    if fallback != 0:
+        recovery += 1
+        if recovery >= recovery_samples:
+            return TAKE_CANDIDATE, (0, 1, 0, recovery, fallbacks, last)
+        return KEEP, (fallback, has_candidate, run, recovery, fallbacks, last)
+    if has_candidate == 0:
+        return TAKE_CANDIDATE, (fallback, 1, 0, recovery, fallbacks, last)
+    run += 1
+    if run >= good_dwell:
+        return CONFIRM, (fallback, 1, 0, recovery, fallbacks, last)
+    return KEEP, (fallback, has_candidate, run, recovery, fallbacks, last)
 
 
 # -- self-tuning regulator -----------------------------------------------------------------
-@njit(cache=True)
+@njit(cache=True, _nrt=False)
 def _str_events(
     k0: int,
     k1: int,
@@ -573,122 +1113,189 @@ def _release_beta(nominal: float, floor: float, step: int) -> float:
     return min(nominal, max(floor, 1.0 - 1.0 / (step + 1)))
 
 
-@njit(cache=True)
-def _str_regressor(
-    k0: int,
-    k1: int,
-    status: np.ndarray,
-    y: np.ndarray,
-    mode: np.ndarray,
-    index: np.ndarray,
-    hist: np.ndarray,
-    release_step: np.ndarray,
-    par: np.ndarray,
-    x: np.ndarray,
-    target: np.ndarray,
-    beta_used: np.ndarray,
-    adapting: np.ndarray,
-) -> None:
-    """Steps 1-2 of ``SelfTuningRegulator.step``: ``x~_{t-1}``, ``phi~_t``, ``beta``, mask.
+@njit(cache=True, inline="always")
+def _law_theta(
+    m: int,
+    fallback: bool,
+    theta: tuple[float, float, float, float],
+    theta0: tuple[float, float, float, float],
+    good: tuple[float, float, float, float],
+) -> tuple[float, float, float, float]:
+    """``SelfTuningRegulator._law_theta``: ``theta~_0`` in fixed gain, else fallback or estimate."""
+    if m == MODE_FIXED_GAIN:
+        return theta0
+    if fallback:
+        return good
+    return theta
 
-    ``hist[k] = (y1, y2, u1, u2, u3)``; ``par[k] = (g0_bar, b0_bar, limit, beta, floor)``.
-    (The plausibility gate of the coming STR goes after this stage: it edits ``y``/``target``
-    and clears ``adapting``.)
+
+@njit(cache=True, inline="always")
+def _lane_measure(k: int, i: int, y: float, ctrl: tuple) -> tuple[float, float, float, bool, bool]:
+    """``SelfTuningRegulator.step`` of lane ``k`` up to the a-priori error.
+
+    The lane's sensor spike is added to ``y``; the plausibility gate judges it, and a gated
+    ``y`` is replaced by the law's prediction ``x~_{t-1}' theta + b0_bar u_{t-1}`` (the taint
+    is set: this target and the next two regressors hold the substitute). Returns ``(y used,
+    phi~_t = y - b0_bar u_{t-1}, the a-priori error from the current estimate, gated,
+    ready)``; ready: the lane is adaptive and past the warm-up.
     """
+    (mode, index, hist, _release_step, par, theta, _p, theta0, _switch, _signal, _limit,
+     guard, iguard, _p0, istate, fstate, _window, good) = ctrl  # fmt: skip
+    g0 = par[k, 0]
+    b0 = par[k, 1]
+    y1, y2, u1, u2, u3 = hist[k, 0], hist[k, 1], hist[k, 2], hist[k, 3], hist[k, 4]
+    m = mode[k]
+    th = (theta[k, 0], theta[k, 1], theta[k, 2], theta[k, 3])
+    yk = y
+    if i == iguard[k, GI_SPIKE_AT]:
+        yk = yk + guard[k, G_SPIKE]
+    verdict, last, has_last, since = gate_check(
+        yk, guard[k, G_Y_LIMIT], guard[k, G_STEP_BOUND], fstate[k, F_LAST],
+        istate[k, S_HAS_LAST] != 0, istate[k, S_SINCE],
+    )  # fmt: skip
+    fstate[k, F_LAST] = last
+    istate[k, S_HAS_LAST] = has_last
+    istate[k, S_SINCE] = since
+    gated = verdict != GATE_ACCEPTED
+    if gated:
+        istate[k, S_GATED] += 1
+        nominal = (theta0[k, 0], theta0[k, 1], theta0[k, 2], theta0[k, 3])
+        confirmed = (good[k, 0, 0], good[k, 0, 1], good[k, 0, 2], good[k, 0, 3])
+        s0, s1, s2, s3 = _law_theta(m, istate[k, S_FALLBACK] != 0, th, nominal, confirmed)
+        yk = s0 * y1 + s1 * y2 + g0 * (s2 * u2 + s3 * u3) + b0 * u1
+        istate[k, S_TAINTED] = 3
+    f = yk - b0 * u1
+    e = f - (y1 * th[0] + y2 * th[1] + (g0 * u2) * th[2] + (g0 * u3) * th[3])
+    return yk, f, e, gated, m == MODE_ADAPTIVE and index[k] >= WARMUP
+
+
+@njit(cache=True, inline="always")
+def _lane_update_law(
+    k: int,
+    ctrl: tuple,
+    beta: float,
+    yk: float,
+    phi: float,
+    e: float,
+    adapt: bool,
+    w: float,
+    law: np.ndarray,
+) -> tuple[float, float]:
+    """``SelfTuningRegulator.step`` of lane ``k`` from the update on; returns ``(u_cmd, u_app)``.
+
+    The weighted RLS update of an ``adapt`` step (a refused update leaves the estimate: the
+    health monitor's ``UPDATE_FAILED``), the health monitor (``_watch_health``: the
+    estimator restarts at the fallback theta with ``P0`` on every failed check), then the
+    law (2.28) with the law's theta (written to ``law[k]``), the saturation (a NaN command is
+    0), the history and the release schedule.
+    """
+    (mode, index, hist, release_step, par, theta, p, theta0, _switch, _signal, trace_limit,
+     guard, iguard, p0, istate, _fstate, _window, good) = ctrl  # fmt: skip
+    g0 = par[k, 0]
+    y1, y2, u1, u2, u3 = hist[k, 0], hist[k, 1], hist[k, 2], hist[k, 3], hist[k, 4]
+    m = mode[k]
+    th = (theta[k, 0], theta[k, 1], theta[k, 2], theta[k, 3])
+    confirmed = (good[k, 0, 0], good[k, 0, 1], good[k, 0, 2], good[k, 0, 3])
+    fallback = istate[k, S_FALLBACK] != 0
+    if adapt:
+        ok, th_new, p_new = _rls_update4(
+            _p4(p, k), th, (y1, y2, g0 * u2, g0 * u3), phi, e, beta, w, trace_limit[k]
+        )
+        if ok:
+            _store4(theta, p, k, th_new, p_new)
+            th = th_new
+        if iguard[k, GI_HEALTH] != 0:  # SelfTuningRegulator._watch_health
+            reason = health_reason(
+                ok, th, (p[k, 0, 0], p[k, 1, 1], p[k, 2, 2], p[k, 3, 3]), e, guard[k, G_Q0],
+                g0, guard[k, G_THETA_LIMIT], guard[k, G_ERROR_LIMIT], guard[k, G_POLE_LIMIT],
+            )  # fmt: skip
+            state = (
+                istate[k, S_FALLBACK], istate[k, S_HAS_CANDIDATE], istate[k, S_HEALTHY_RUN],
+                istate[k, S_RECOVERY], istate[k, S_FALLBACKS], istate[k, S_REASON],
+            )  # fmt: skip
+            action, state = health_observe(
+                reason, state, iguard[k, GI_DWELL], iguard[k, GI_RECOVERY]
+            )
+            istate[k, S_FALLBACK], istate[k, S_HAS_CANDIDATE] = state[0], state[1]
+            istate[k, S_HEALTHY_RUN], istate[k, S_RECOVERY] = state[2], state[3]
+            istate[k, S_FALLBACKS], istate[k, S_REASON] = state[4], state[5]
+            fallback = state[0] != 0
+            if action == RESTART:  # the estimator restarts at the fallback theta, P0
+                th = confirmed
+                for a in range(4):
+                    theta[k, a] = confirmed[a]
+                    for c in range(4):
+                        p[k, a, c] = p0[k, a, c]
+            elif action == CONFIRM:  # the candidate is known-good; the estimate is next
+                confirmed = (good[k, 1, 0], good[k, 1, 1], good[k, 1, 2], good[k, 1, 3])
+                for a in range(4):
+                    good[k, 0, a] = confirmed[a]
+                    good[k, 1, a] = th[a]
+            elif action == TAKE_CANDIDATE:
+                for a in range(4):
+                    good[k, 1, a] = th[a]
+    nominal = (theta0[k, 0], theta0[k, 1], theta0[k, 2], theta0[k, 3])
+    th0, th1, th2, th3 = _law_theta(m, fallback, th, nominal, confirmed)
+    law[k, 0], law[k, 1], law[k, 2], law[k, 3] = th0, th1, th2, th3
+    uc = 0.0
+    if m != MODE_OPEN_LOOP:
+        uc = -(th0 * yk + th1 * y1 + g0 * (th2 * u1 + th3 * u2)) / g0
+    lim = par[k, 2]
+    # A NaN command (inf - inf in an overflowing law) must not reach the actuator.
+    ua = 0.0 if math.isnan(uc) else min(max(uc, -lim), lim)
+    hist[k, 1] = y1
+    hist[k, 0] = yk
+    hist[k, 4] = u2
+    hist[k, 3] = u1
+    hist[k, 2] = ua
+    index[k] += 1
+    if release_step[k] >= 0:
+        release_step[k] += 1
+        if _release_beta(par[k, 3], par[k, 4], release_step[k]) >= par[k, 3]:
+            release_step[k] = -1
+    return uc, ua
+
+
+@njit(cache=True, _nrt=False)
+def _str_step(
+    k0: int, k1: int, i: int, status: np.ndarray, y: np.ndarray, ctrl: tuple, scratch: tuple
+) -> None:
+    """``SelfTuningRegulator.step`` of every running lane of a block, in its order.
+
+    Per lane: :func:`_lane_measure` (gate, substitute, ``phi``, error) ->
+    :func:`robust_decide_lane` (gross-error check, taint, Huber weight) ->
+    :func:`_lane_update_law` (update, health monitor, law) -> :func:`robust_push_lane` (the
+    scale update of a clean step). ``scratch`` is :func:`_str_scratch`'s: this step's values
+    per lane, for the records and the running sums. Compiled without numba's reference
+    counting: a stage allocates nothing, and the counts of the ~30 arrays it is passed cost
+    ~6 ns per lane-sample.
+    """
+    beta, gated, error, adapting, weight, u_cmd, u_app, law = scratch
+    release_step, par, guard, iguard = ctrl[3], ctrl[4], ctrl[11], ctrl[12]
+    istate, fstate, window = ctrl[14], ctrl[15], ctrl[16]
     for k in range(k0, k1):
         adapting[k] = False
         if status[k] != RUNNING:
             continue
-        g0 = par[k, 0]
-        x[k, 0] = hist[k, 0]
-        x[k, 1] = hist[k, 1]
-        x[k, 2] = g0 * hist[k, 3]
-        x[k, 3] = g0 * hist[k, 4]
-        target[k] = y[k] - par[k, 1] * hist[k, 2]
-        beta_used[k] = _release_beta(par[k, 3], par[k, 4], release_step[k])
-        adapting[k] = mode[k] == MODE_ADAPTIVE and index[k] >= WARMUP
+        b = _release_beta(par[k, 3], par[k, 4], release_step[k])
+        yk, phi, e, g, ready = _lane_measure(k, i, y[k], ctrl)
+        clean, adapt, w = robust_decide_lane(k, ready, e, guard, iguard, window, fstate, istate)
+        u_cmd[k], u_app[k] = _lane_update_law(k, ctrl, b, yk, phi, e, adapt, w, law)
+        if clean:
+            robust_push_lane(k, e, guard, iguard, window, fstate, istate)
+        beta[k], gated[k], error[k], adapting[k], weight[k] = b, g, e, adapt, w
 
 
-@njit(cache=True)
-def _str_law(
-    k0: int,
-    k1: int,
-    status: np.ndarray,
-    stop: np.ndarray,
-    i: int,
-    y: np.ndarray,
-    mode: np.ndarray,
-    index: np.ndarray,
-    hist: np.ndarray,
-    release_step: np.ndarray,
-    par: np.ndarray,
-    theta: np.ndarray,
-    theta0: np.ndarray,
-    x: np.ndarray,
-    target: np.ndarray,
-    adapting: np.ndarray,
-    ok: np.ndarray,
-    error: np.ndarray,
-    u_cmd: np.ndarray,
-    u_app: np.ndarray,
-    law: np.ndarray,
-) -> None:
-    """Step 3 of ``SelfTuningRegulator.step``: the law (2.28), saturation, history, schedule.
-
-    A lane whose RLS update failed stops here (``ESTIMATOR_FAILED``), its state unchanged.
-    """
+@njit(cache=True, _nrt=False)
+def _str_scales(k0: int, k1: int, status: np.ndarray, ctrl: tuple, scale: np.ndarray) -> None:
+    """Each running lane's robust scale after its step (for the records)."""
+    iguard, istate, fstate, window = ctrl[12], ctrl[14], ctrl[15], ctrl[16]
     for k in range(k0, k1):
-        if status[k] != RUNNING:
-            continue
-        if adapting[k] and not ok[k]:
-            status[k] = ESTIMATOR_FAILED
-            stop[k] = i
-            continue
-        if not adapting[k]:
-            pred = 0.0
-            for a in range(4):
-                pred += x[k, a] * theta[k, a]
-            error[k] = target[k] - pred
-        m = mode[k]
-        src = theta0 if m == MODE_FIXED_GAIN else theta
-        th0, th1, th2, th3 = src[k, 0], src[k, 1], src[k, 2], src[k, 3]
-        law[k, 0], law[k, 1], law[k, 2], law[k, 3] = th0, th1, th2, th3
-        yk = y[k]
-        y1, u1, u2 = hist[k, 0], hist[k, 2], hist[k, 3]
-        g0 = par[k, 0]
-        uc = (
-            0.0 if m == MODE_OPEN_LOOP else -(th0 * yk + th1 * y1 + g0 * (th2 * u1 + th3 * u2)) / g0
-        )
-        lim = par[k, 2]
-        ua = min(max(uc, -lim), lim)
-        u_cmd[k] = uc
-        u_app[k] = ua
-        hist[k, 1] = y1
-        hist[k, 0] = yk
-        hist[k, 4] = u2
-        hist[k, 3] = u1
-        hist[k, 2] = ua
-        index[k] += 1
-        if release_step[k] >= 0:
-            release_step[k] += 1
-            if _release_beta(par[k, 3], par[k, 4], release_step[k]) >= par[k, 3]:
-                release_step[k] = -1
+        if status[k] == RUNNING:
+            scale[k] = lane_scale(window, k, iguard[k, GI_WINDOW], fstate, istate)
 
 
 # -- indirect adaptive GMV -----------------------------------------------------------------
-@njit(cache=True)
-def _quadratic_radius(c0: float, c1: float, c2: float) -> float:
-    """:func:`~flutter_core.indirect.quadratic_radius` in real arithmetic."""
-    if c0 == 0.0:
-        return math.inf
-    d = c1 * c1 - 4.0 * c0 * c2
-    den = 2.0 * c0
-    if d >= 0.0:
-        s = math.sqrt(d)
-        return max(abs((-c1 + s) / den), abs((-c1 - s) / den))
-    return math.hypot(-c1 / den, math.sqrt(-d) / den)
-
-
 @njit(cache=True)
 def _indirect_stage(
     k0: int,
@@ -762,7 +1369,7 @@ def _indirect_stage(
                 stop[k] = i
                 continue
             th = theta[k]
-            if _quadratic_radius(1.0, th[4], th[5]) < par[k, 3]:
+            if quadratic_radius(1.0, th[4], th[5]) < par[k, 3]:
                 c_filter[k, 0], c_filter[k, 1] = th[4], th[5]
             # _checked_design: finite, b0 of the right sign and size, C stable, loop stable.
             good = True
@@ -771,13 +1378,13 @@ def _indirect_stage(
                     good = False
             if good:
                 a1, a2, b0, b1, c1, c2 = th[0], th[1], th[2], th[3], th[4], th[5]
-                if b0 * par[k, 2] < par[k, 1] or not _quadratic_radius(1.0, c1, c2) < par[k, 3]:
+                if b0 * par[k, 2] < par[k, 1] or not quadratic_radius(1.0, c1, c2) < par[k, 3]:
                     good = False
                 else:
                     lam = par[k, 0]
                     q0 = lam**2 / (1.0 * b0)
                     g0 = 1.0 * b0 + q0
-                    if _quadratic_radius(g0, 1.0 * b1 + q0 * a1, q0 * a2) >= 1.0:
+                    if quadratic_radius(g0, 1.0 * b1 + q0 * a1, q0 * a2) >= 1.0:
                         good = False
                     else:
                         design_law[k, 0] = 1.0 * (c1 - a1)
@@ -815,7 +1422,7 @@ def _indirect_stage(
 
 
 # -- metrics -------------------------------------------------------------------------------
-@njit(cache=True)
+@njit(cache=True, _nrt=False)
 def _accumulate(
     k0: int,
     k1: int,
@@ -872,7 +1479,7 @@ def _accumulate(
                 last_violation[k] = i
 
 
-@njit(cache=True)
+@njit(cache=True, _nrt=False)
 def _record(
     k0: int,
     k1: int,
@@ -892,9 +1499,14 @@ def _record(
     released: np.ndarray,
     mode: np.ndarray,
     adapting: np.ndarray,
+    weight: np.ndarray,
+    scale: np.ndarray,
+    gated: np.ndarray,
+    fallback: np.ndarray,
 ) -> None:
     """Trajectories for the equivalence tests (``rec_f[k, :, i] = y, u_cmd, u_app, beta,
-    prediction error, trace P, V/Vf``; ``rec_i[k, :, i] = mode, adapting, released``)."""
+    prediction error, trace P, V/Vf, update weight, error scale``; ``rec_i[k, :, i] = mode,
+    adapting, released, gated, fallback``)."""
     n = p.shape[1]
     for k in range(k0, k1):
         if status[k] != RUNNING:
@@ -909,16 +1521,36 @@ def _record(
         rec_f[k, 4, i] = error[k]
         rec_f[k, 5, i] = tr
         rec_f[k, 6, i] = speed[k]
+        rec_f[k, 7, i] = weight[k]
+        rec_f[k, 8, i] = scale[k]
         for a in range(4):
             rec_theta[k, i, a] = law[k, a]
         rec_i[k, 0, i] = mode[k]
         rec_i[k, 1, i] = adapting[k]
         rec_i[k, 2, i] = released[k]
+        rec_i[k, 3, i] = gated[k]
+        rec_i[k, 4, i] = fallback[k]
 
 
 # -- drivers -------------------------------------------------------------------------------
 #: Samples per condition table of the reduced-order drivers.
 SUB_CHUNK = 64
+
+
+@njit(cache=True)
+def _str_scratch(n: int) -> tuple:
+    """This step's values per STR lane: beta, gated, error, adapting, weight, u commanded,
+    u applied, the law's theta."""
+    return (
+        np.empty(n),
+        np.zeros(n, dtype=np.bool_),
+        np.empty(n),
+        np.zeros(n, dtype=np.bool_),
+        np.zeros(n),
+        np.zeros(n),
+        np.zeros(n),
+        np.empty((n, 4)),
+    )
 
 
 # fmt: off
@@ -944,22 +1576,14 @@ def run_reduced_str_chunk(
     """
     status, stop, steps, limit, _speed, _release = lanes
     c_speed, c_release, variation, cur_r, cur_rel, coef, std, state, cls = plant
-    (mode, index, hist, release_step, par, theta, p, theta0, switch_index, release_signal,
-     trace_limit) = ctrl
+    mode, release_step, p, switch_index = ctrl[0], ctrl[3], ctrl[6], ctrl[8]
+    release_signal, istate = ctrl[9], ctrl[14]
     q0, final_start, settle_start, settle_thr2, ring, acc, last_violation, ring_slot = metrics
     rec_f, rec_theta, rec_i = rec
     n = status.size
-    x = np.empty((n, 4))
-    target = np.empty(n)
-    beta = np.empty(n)
-    weight = np.ones(n)
-    adapting = np.zeros(n, dtype=np.bool_)
-    ok = np.ones(n, dtype=np.bool_)
-    error = np.empty(n)
-    u_cmd = np.zeros(n)
-    u_app = np.zeros(n)
-    law = np.empty((n, 4))
-    work = np.empty((2, 4, 4))
+    scratch = _str_scratch(n)
+    beta, gated, error, adapting, weight, u_cmd, u_app, law = scratch
+    scale = np.zeros(n)
     y = state[:, 0]  # y_t of every lane (the plant's state; advanced last in a sample)
     lane_r = np.empty(n)
     lane_rel = np.zeros(n, dtype=np.bool_)
@@ -974,19 +1598,16 @@ def run_reduced_str_chunk(
                 j = i - s0
                 _str_events(k0, k1, i, status, switch_index, release_signal, mode, release_step)
                 _check_lanes(k0, k1, i, y, limit, steps, status, stop)
-                _str_regressor(k0, k1, status, y, mode, index, hist, release_step, par, x,
-                               target, beta, adapting)
-                rls_update(k0, k1, theta, p, x, target, beta, weight, trace_limit, adapting,
-                           error, ok, work)
-                _str_law(k0, k1, status, stop, i, y, mode, index, hist, release_step, par,
-                         theta, theta0, x, target, adapting, ok, error, u_cmd, u_app, law)
+                _str_step(k0, k1, i, status, y, ctrl, scratch)
                 _accumulate(k0, k1, i, status, y, u_cmd, u_app, q0, final_start, settle_start,
                             settle_thr2, ring, acc, last_violation, ring_slot)
                 if record:
                     _lane_conditions(k0, k1, status, cls, table[:, j, 4], table[:, j, 5],
                                      lane_r, lane_rel)
+                    _str_scales(k0, k1, status, ctrl, scale)
                     _record(k0, k1, i, status, rec_f, rec_theta, rec_i, y, u_cmd, u_app, beta,
-                            error, p, law, lane_r, lane_rel, mode, adapting)
+                            error, p, law, lane_r, lane_rel, mode, adapting, weight, scale,
+                            gated, istate[:, S_FALLBACK])
                 _reduced_advance(k0, k1, status, u_app, noise, i + 1 - d0, table, cls, j, std,
                                  state)
 
@@ -1015,22 +1636,14 @@ def run_full_str_chunk(
     (c_speed, c_release, variation, models, cur_r, cur_rel, gust_rms, mat_a, vec, scal, w_std,
      xs, gust, yp, cls, block_ptr, block_classes) = plant
     ratios, flutter_speed, grid_a, grid_b1, grid_d1, grid_c, grid_d2 = grids
-    (mode, index, hist, release_step, par, theta, p, theta0, switch_index, release_signal,
-     trace_limit) = ctrl
+    mode, release_step, p, switch_index = ctrl[0], ctrl[3], ctrl[6], ctrl[8]
+    release_signal, istate = ctrl[9], ctrl[14]
     q0, final_start, settle_start, settle_thr2, ring, acc, last_violation, ring_slot = metrics
     rec_f, rec_theta, rec_i = rec
     n = status.size
-    x = np.empty((n, 4))
-    target = np.empty(n)
-    beta = np.empty(n)
-    weight = np.ones(n)
-    adapting = np.zeros(n, dtype=np.bool_)
-    ok = np.ones(n, dtype=np.bool_)
-    error = np.empty(n)
-    u_cmd = np.zeros(n)
-    u_app = np.zeros(n)
-    law = np.empty((n, 4))
-    work = np.empty((2, 4, 4))
+    scratch = _str_scratch(n)
+    beta, gated, error, adapting, weight, u_cmd, u_app, law = scratch
+    scale = np.zeros(n)
     pwork = np.empty(xs.shape[1])
     lane_r = np.empty(n)
     lane_rel = np.zeros(n, dtype=np.bool_)
@@ -1044,18 +1657,15 @@ def run_full_str_chunk(
                                    grid_c, grid_d2, gust_rms, mat_a, vec, scal)
             _str_events(k0, k1, i, status, switch_index, release_signal, mode, release_step)
             _check_lanes(k0, k1, i, yp, limit, steps, status, stop)
-            _str_regressor(k0, k1, status, yp, mode, index, hist, release_step, par, x, target,
-                           beta, adapting)
-            rls_update(k0, k1, theta, p, x, target, beta, weight, trace_limit, adapting, error,
-                       ok, work)
-            _str_law(k0, k1, status, stop, i, yp, mode, index, hist, release_step, par, theta,
-                     theta0, x, target, adapting, ok, error, u_cmd, u_app, law)
+            _str_step(k0, k1, i, status, yp, ctrl, scratch)
             _accumulate(k0, k1, i, status, yp, u_cmd, u_app, q0, final_start, settle_start,
                         settle_thr2, ring, acc, last_violation, ring_slot)
             if record:
                 _lane_conditions(k0, k1, status, cls, cur_r, cur_rel, lane_r, lane_rel)
+                _str_scales(k0, k1, status, ctrl, scale)
                 _record(k0, k1, i, status, rec_f, rec_theta, rec_i, yp, u_cmd, u_app, beta,
-                        error, p, law, lane_r, lane_rel, mode, adapting)
+                        error, p, law, lane_r, lane_rel, mode, adapting, weight, scale, gated,
+                        istate[:, S_FALLBACK])
             _full_advance(k0, k1, status, u_app, noise, i + 1 - d0, mat_a, vec, scal, cls,
                           w_std, xs, gust, yp, pwork)
 # fmt: on
@@ -1173,6 +1783,7 @@ def run_reduced_indirect_chunk(
     n = status.size
     scratch = _indirect_scratch(n)
     adapting, error, u_cmd, u_app, law = scratch[3], scratch[5], scratch[7], scratch[8], scratch[9]
+    zeros, never, never_i = np.zeros(n), np.zeros(n, dtype=np.bool_), np.zeros(n, dtype=np.int64)
     y = state[:, 0]  # y_t of every lane (the plant's state; advanced last in a sample)
     lane_r = np.empty(n)
     lane_rel = np.zeros(n, dtype=np.bool_)
@@ -1194,7 +1805,8 @@ def run_reduced_indirect_chunk(
                     _lane_conditions(k0, k1, status, cls, table[:, j, 4], table[:, j, 5],
                                      lane_r, lane_rel)
                     _record(k0, k1, i, status, rec_f, rec_theta, rec_i, y, u_cmd, u_app,
-                            beta_nom, error, p, law, lane_r, lane_rel, mode, adapting)
+                            beta_nom, error, p, law, lane_r, lane_rel, mode, adapting, zeros,
+                            zeros, never, never_i)
                 _reduced_advance(k0, k1, status, u_app, noise, i + 1 - d0, table, cls, j, std,
                                  state)
 
@@ -1225,6 +1837,7 @@ def run_full_indirect_chunk(
     n = status.size
     scratch = _indirect_scratch(n)
     adapting, error, u_cmd, u_app, law = scratch[3], scratch[5], scratch[7], scratch[8], scratch[9]
+    zeros, never, never_i = np.zeros(n), np.zeros(n, dtype=np.bool_), np.zeros(n, dtype=np.int64)
     pwork = np.empty(xs.shape[1])
     lane_r = np.empty(n)
     lane_rel = np.zeros(n, dtype=np.bool_)
@@ -1244,7 +1857,8 @@ def run_full_indirect_chunk(
             if record:
                 _lane_conditions(k0, k1, status, cls, cur_r, cur_rel, lane_r, lane_rel)
                 _record(k0, k1, i, status, rec_f, rec_theta, rec_i, yp, u_cmd, u_app, beta_nom,
-                        error, p, law, lane_r, lane_rel, mode, adapting)
+                        error, p, law, lane_r, lane_rel, mode, adapting, zeros, zeros, never,
+                        never_i)
             _full_advance(k0, k1, status, u_app, noise, i + 1 - d0, mat_a, vec, scal, cls,
                           w_std, xs, gust, yp, pwork)
 # fmt: on

@@ -3,7 +3,8 @@
 Definitions (the same for the batch and for a scalar trace, :func:`trace_metrics`):
 
 * **status**: :class:`LaneStatus`; a lane is **stable** if it ran its whole duration
-  (``|y|`` never above the divergence limit, ``y`` always finite, no estimator breakdown).
+  (``|y|`` never above the divergence limit, ``y`` always finite, no breakdown of the indirect
+  controller's estimator).
   The **divergence time** is ``stop_index * dt`` of a stopped lane: the first sample whose
   ``y`` failed the rule of :func:`~flutter_core.simulation.simulate_closed_loop`.
 * **rms y, rms u** over the whole run (applied ``u``); ``inf`` for a stopped lane, as
@@ -14,6 +15,8 @@ Definitions (the same for the batch and for a scalar trace, :func:`trace_metrics
   (:meth:`~flutter_core.simulation.ClosedLoopResult.cost`), and ``J* = Xi``, the innovation
   variance of the true plant at the final condition (:func:`~flutter_core.models.innovation_model`;
   ``docs/core-results.md``: E{phi^2}/Xi is the cost relative to the known-parameter optimum).
+* **gated samples, fallbacks**: samples the STR's plausibility gate refused, and entries of
+  its health monitor into fallback (0 for the indirect controller).
 * **Settling time** (the definition of ``flutter_analysis.metrics``): after the lane's last
   event (the switch to adaptive, the stores release, or ``t = 0`` if neither), with ``r_j``
   the rms of ``y`` over the 1 s window ending at sample ``j`` (windows entirely after the
@@ -59,6 +62,7 @@ __all__ = [
     "LaneStatus",
     "LaneTrace",
     "MetricSettings",
+    "SafeguardTrace",
     "lane_reference",
     "settle_index",
     "trace_metrics",
@@ -71,7 +75,8 @@ class LaneStatus(IntEnum):
     RUNNING = 0
     COMPLETED = 1
     DIVERGED = 2
-    #: The RLS update overflowed (the scalar classes raise ``FlutterCoreError``).
+    #: The indirect controller's RLS update overflowed (``IndirectAdaptiveGmv`` raises
+    #: ``FlutterCoreError``; the STR answers an overflow with its health monitor instead).
     ESTIMATOR_FAILED = 3
 
 
@@ -118,16 +123,50 @@ class LaneReference(NamedTuple):
     model: ArmaxModel
 
 
+class SafeguardTrace(NamedTuple):
+    """What the STR's safeguards did at each sample (``StrStep`` fields), for the tests.
+
+    Attributes
+    ----------
+    gated : ndarray of bool
+        ``y_t`` was refused by the plausibility gate (``StrStep.gated``).
+    fallback : ndarray of bool
+        The law used the health monitor's fallback theta after the step.
+    update_weight : ndarray
+        Huber weight of the RLS update (0 without one); NaN from the stop sample on.
+    error_scale : ndarray
+        Robust error scale after the step; NaN from the stop sample on.
+    """
+
+    gated: NDArray[np.bool_]
+    fallback: NDArray[np.bool_]
+    update_weight: NDArray[np.float64]
+    error_scale: NDArray[np.float64]
+
+    @property
+    def gated_samples(self) -> int:
+        """Samples the gate refused."""
+        return int(np.count_nonzero(self.gated))
+
+    @property
+    def fallbacks(self) -> int:
+        """Entries into fallback."""
+        flags = np.concatenate(([False], self.fallback))
+        return int(np.count_nonzero(flags[1:] & ~flags[:-1]))
+
+
 class LaneTrace(NamedTuple):
     """Recorded trajectory of one lane (batch or scalar), for the equivalence tests.
 
     ``result`` is indexed by sample over the lane's whole duration, NaN from ``stop_index``
-    on; ``result.diverged`` is set for any stopped lane.
+    on; ``result.diverged`` is set for any stopped lane. ``safeguards`` is the STR's
+    (``None`` for the indirect controller).
     """
 
     result: ClosedLoopResult
     status: LaneStatus
     stop_index: int
+    safeguards: SafeguardTrace | None = None
 
 
 class LaneMetrics(NamedTuple):
@@ -147,6 +186,8 @@ class LaneMetrics(NamedTuple):
     settling_time: float
     settle_event_time: float
     settle_threshold: float
+    gated_samples: int = 0
+    fallbacks: int = 0
 
     @property
     def stable(self) -> bool:
@@ -280,6 +321,8 @@ def trace_metrics(
         settling_time=settling,
         settle_event_time=e * dt,
         settle_threshold=thr,
+        gated_samples=0 if trace.safeguards is None else trace.safeguards.gated_samples,
+        fallbacks=0 if trace.safeguards is None else trace.safeguards.fallbacks,
     )
 
 
@@ -310,6 +353,10 @@ class BatchResult:
         the threshold ``2 rms y*`` (g).
     laws_kept : ndarray of int, shape (N,)
         Refused redesigns of the indirect controller (0 for the STR).
+    gated_samples : ndarray of int, shape (N,)
+        Samples the STR's plausibility gate refused (0 for the indirect controller).
+    fallbacks : ndarray of int, shape (N,)
+        Entries of the STR's health monitor into fallback (0 for the indirect controller).
     traces : tuple of LaneTrace or None
         Recorded trajectories (``record=True`` only).
     """
@@ -330,6 +377,8 @@ class BatchResult:
     settle_event_time: NDArray[np.float64]
     settle_threshold: NDArray[np.float64]
     laws_kept: NDArray[np.int64]
+    gated_samples: NDArray[np.int64]
+    fallbacks: NDArray[np.int64]
     traces: tuple[LaneTrace, ...] | None = None
 
     @property
@@ -364,4 +413,6 @@ class BatchResult:
             settling_time=float(self.settling_time[k]),
             settle_event_time=float(self.settle_event_time[k]),
             settle_threshold=float(self.settle_threshold[k]),
+            gated_samples=int(self.gated_samples[k]),
+            fallbacks=int(self.fallbacks[k]),
         )

@@ -7,8 +7,12 @@
 :func:`~flutter_core.simulation.simulate_closed_loop` sample for sample: scheduled events
 (switch to adaptive, release signal), then the condition schedule, then the divergence
 check, the controller step and the plant advance. It differs from ``simulate_closed_loop``
-only in stopping (not raising) when the controller's RLS update breaks down, so that such a
-lane too has a trajectory to compare. This is what the batch simulator must reproduce.
+in two things: it stops (not raises) when the indirect controller's RLS update breaks down,
+so that such a lane too has a trajectory to compare, and it adds the lane's sensor spike
+(:attr:`~flutter_core.batch_spec.LaneSpec.sensor_spike`) to the ``y`` the controller
+measures at that sample, as ``flutter_core/test/test_str_outliers.py`` does: the plant's
+output, which the trajectory records, is untouched. This is what the batch simulator must
+reproduce.
 """
 
 from __future__ import annotations
@@ -18,7 +22,7 @@ import math
 import numpy as np
 
 from .batch_controllers import INDIRECT_B0_MIN_FRACTION, INDIRECT_C_RADIUS_MAX, initial_mode
-from .batch_result import LaneStatus, LaneTrace
+from .batch_result import LaneStatus, LaneTrace, SafeguardTrace
 from .batch_spec import ControllerKind, LaneSpec, PlantKind
 from .errors import FlutterCoreError
 from .flight import StoresConfiguration
@@ -88,8 +92,13 @@ def run_lane_scalar(spec: LaneSpec) -> LaneTrace:
     adapting = np.zeros(n, dtype=bool)
     released = np.zeros(n, dtype=bool)
     mode = np.full(n, -1, dtype=np.int64)
+    gated = np.zeros(n, dtype=bool)
+    fallback = np.zeros(n, dtype=bool)
+    weight = np.full(n, nan)
+    scale = np.full(n, nan)
     status, stop = LaneStatus.COMPLETED, n
     limit = spec.divergence_limit
+    spike_at, spike = (-1, 0.0) if spec.sensor_spike is None else spec.sensor_spike
     for i in range(n):
         if switch is not None and i == switch:
             ctrl.set_mode(ControllerMode.ADAPTIVE)
@@ -103,7 +112,7 @@ def run_lane_scalar(spec: LaneSpec) -> LaneTrace:
             status, stop = LaneStatus.DIVERGED, i
             break
         try:
-            s = ctrl.step(yi)
+            s = ctrl.step(yi + spike if i == spike_at else yi)
         except FlutterCoreError:
             status, stop = LaneStatus.ESTIMATOR_FAILED, i
             break
@@ -114,6 +123,9 @@ def run_lane_scalar(spec: LaneSpec) -> LaneTrace:
         sat[i], adapting[i] = s.saturated, s.adapting
         released[i] = plant.condition.stores is StoresConfiguration.RELEASED
         mode[i] = s.mode.value
+        if is_str:
+            gated[i], fallback[i] = s.gated, s.fallback  # type: ignore[union-attr]
+            weight[i], scale[i] = s.update_weight, s.error_scale  # type: ignore[union-attr]
         plant.advance(s.u_applied)
     result = ClosedLoopResult(
         t=np.arange(n) * spec.dt,
@@ -133,4 +145,5 @@ def run_lane_scalar(spec: LaneSpec) -> LaneTrace:
         diverged=status is not LaneStatus.COMPLETED,
         dt=spec.dt,
     )
-    return LaneTrace(result, status, stop)
+    guards = SafeguardTrace(gated, fallback, weight, scale) if is_str else None
+    return LaneTrace(result, status, stop, guards)

@@ -30,14 +30,32 @@ from .errors import ConfigurationError
 from .flight import FlightCondition, ParameterVariation, StoresConfiguration, ramp_speed_ratio
 from .models import DEFAULT_NOISE, ArmaxModel, NoiseIntensities
 from .selftuner import DEFAULT_LAMBDA_PRIME, DEFAULT_TRACE_LIMIT, P0Choice, StrConfig
+from .str_health import HealthLimits
 
 __all__ = [
+    "PAPER_ALGORITHM",
     "ControllerKind",
     "LaneSpec",
     "PlantKind",
     "SpeedProfile",
     "full_order_lambda",
 ]
+
+#: StrConfig's defaults, the safeguard settings of a LaneSpec unless it gives others.
+_STR_DEFAULTS = StrConfig()
+
+#: The :class:`LaneSpec` settings of :meth:`StrConfig.paper_algorithm
+#: <flutter_core.selftuner.StrConfig.paper_algorithm>`: no plausibility gate, no robust
+#: weight, no health monitor, no trace bound (``LaneSpec(**PAPER_ALGORITHM, ...)``, or
+#: :meth:`LaneSpec.paper_algorithm`).
+PAPER_ALGORITHM: dict[str, object] = {
+    "trace_limit": None,
+    "y_limit": math.inf,
+    "rate_limit": math.inf,
+    "huber_k": 0.0,
+    "reject_k": 0.0,
+    "health": None,
+}
 
 
 class PlantKind(Enum):
@@ -208,6 +226,24 @@ class LaneSpec:
         Sampling interval in seconds.
     divergence_limit : float
         The lane stops when ``|y|`` exceeds this (g) or ``y`` is not finite.
+    y_limit, rate_limit : float
+        The STR's plausibility gate: range [g] and rate bound [g/s] (``inf``: off;
+        :class:`~flutter_core.plausibility.PlausibilityGate`). The gate acts in every mode.
+    huber_k, reject_k : float
+        Huber threshold of the robust RLS weight and gross-error threshold, in error scales
+        (0: off; :mod:`~flutter_core.robust`).
+    scale_window : int
+        Samples of the median error scale (>= 3).
+    health : HealthLimits or None
+        Bounds of the STR's health monitor (``None``: no monitor;
+        :mod:`~flutter_core.str_health`).
+    sensor_spike : tuple (int, float) or None
+        ``(sample, value)``: ``value`` (g) is added to the ``y`` the STR measures at that
+        sample, once; the plant's output and noise are untouched (a sensor fault, as in
+        ``flutter_core/test/test_str_outliers.py``). STR lanes only (not ``"indirect"``).
+
+    The safeguard settings default to :class:`~flutter_core.selftuner.StrConfig`'s;
+    :data:`PAPER_ALGORITHM` (or :meth:`paper_algorithm`) switches them off.
     """
 
     plant: PlantKind | str = PlantKind.REDUCED
@@ -231,6 +267,18 @@ class LaneSpec:
     duration: float = 60.0
     dt: float = 0.01
     divergence_limit: float = 10.0
+    y_limit: float = _STR_DEFAULTS.y_limit
+    rate_limit: float = _STR_DEFAULTS.rate_limit
+    huber_k: float = _STR_DEFAULTS.huber_k
+    reject_k: float = _STR_DEFAULTS.reject_k
+    scale_window: int = _STR_DEFAULTS.scale_window
+    health: HealthLimits | None = field(default_factory=HealthLimits)
+    sensor_spike: tuple[int, float] | None = None
+
+    @classmethod
+    def paper_algorithm(cls, **changes: object) -> LaneSpec:
+        """A lane whose STR is the paper's raw algorithm (:data:`PAPER_ALGORITHM`)."""
+        return cls(**{**PAPER_ALGORITHM, **changes})  # type: ignore[arg-type]
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "plant", _as_enum(PlantKind, self.plant, "plant"))
@@ -275,8 +323,24 @@ class LaneSpec:
                 raise ConfigurationError("the full-order plant takes a float variation only")
             if abs(self.dt - 0.01) > 1e-12:
                 raise ConfigurationError("the full-order plant is sampled at dt = 0.01 s")
-        # Validates beta, lambda', b0_bar, trace limit, actuator limit and release floor.
+        if self.sensor_spike is not None:
+            self._check_spike()
+        # Validates beta, lambda', b0_bar, trace limit, actuator limit, release floor and the
+        # safeguards' settings.
         self.str_config()
+
+    def _check_spike(self) -> None:
+        spike = self.sensor_spike
+        if not (isinstance(spike, (tuple, list)) and len(spike) == 2):
+            raise ConfigurationError("LaneSpec.sensor_spike must be (sample, value) or None")
+        sample, value = spike
+        if isinstance(sample, bool) or int(sample) != sample or sample < 0:
+            raise ConfigurationError(
+                f"LaneSpec.sensor_spike sample must be an integer >= 0, got {sample!r}"
+            )
+        if self.controller is ControllerKind.INDIRECT:
+            raise ConfigurationError("LaneSpec.sensor_spike acts on the STR's lanes only")
+        object.__setattr__(self, "sensor_spike", (int(sample), float(value)))
 
     # -- derived quantities -------------------------------------------------------------------
     @property
@@ -327,6 +391,13 @@ class LaneSpec:
             self.actuator_limit,
             self.release_beta_min,
             self.design_noise,
+            self.dt,
+            self.y_limit,
+            self.rate_limit,
+            self.huber_k,
+            self.reject_k,
+            self.scale_window,
+            self.health,
         )
 
     def condition_at(self, index: int) -> FlightCondition:
@@ -362,6 +433,13 @@ def _str_config(  # noqa: PLR0917 - positional: the arguments are functools.cach
     actuator_limit: float,
     release_beta_min: float,
     noise: NoiseIntensities,
+    dt: float,
+    y_limit: float,
+    rate_limit: float,
+    huber_k: float,
+    reject_k: float,
+    scale_window: int,
+    health: HealthLimits | None,
 ) -> StrConfig:
     model = _design_model(plant, configuration)
     if lambda_prime is None:
@@ -382,4 +460,11 @@ def _str_config(  # noqa: PLR0917 - positional: the arguments are functools.cach
         actuator_limit=float(actuator_limit),
         noise=noise,
         release_beta_min=float(release_beta_min),
+        dt=float(dt),
+        y_limit=float(y_limit),
+        rate_limit=float(rate_limit),
+        huber_k=float(huber_k),
+        reject_k=float(reject_k),
+        scale_window=scale_window,
+        health=health,
     )

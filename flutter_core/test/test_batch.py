@@ -5,6 +5,12 @@ controller classes in the loop of ``simulate_closed_loop``), itself checked agai
 :func:`~flutter_core.simulation.run_scenario`. Trajectories are compared over whole runs
 with the normwise relative difference ``max_t |batch - scalar| / max_t |scalar|``; the
 tolerance and the measured values are in ``docs/batch-simulator.md``.
+
+The STR lanes run with the scalar STR's safeguards (plausibility gate, Huber-weighted RLS
+with gross-error exclusion, health monitor) at their defaults, and again as the paper's raw
+algorithm (:data:`~flutter_core.batch_spec.PAPER_ALGORITHM`). Lanes with a sensor spike
+(``LaneSpec.sensor_spike``, the fault of ``test_str_outliers.py``) make each safeguard act:
+what it did at each sample (gated, weight, scale, fallback) must be the scalar STR's.
 """
 
 from __future__ import annotations
@@ -33,6 +39,11 @@ TOLERANCE = 1e-6
 DIVERGING_TOLERANCE = 1e-4
 
 RAMP = SpeedProfile.ramp()
+#: Sample of the sensor spikes (t = 10 s, as in test_str_outliers.py).
+SPIKE_AT = 1000
+#: Gate and robust weight off: only the health monitor stands between a spike and the law.
+BARE = {"y_limit": math.inf, "rate_limit": math.inf, "huber_k": 0.0, "reject_k": 0.0}
+NO_GATE = {"y_limit": math.inf, "rate_limit": math.inf}
 LANES: dict[str, LaneSpec] = {
     "case 1 constant 1.3 Vf, adaptive": LaneSpec(seed=1),
     "case 2 ramp, switch at Vf": LaneSpec(speed=RAMP, seed=2),
@@ -79,10 +90,59 @@ LANES: dict[str, LaneSpec] = {
     "full order 1, indirect": LaneSpec(
         plant="full_order", controller="indirect", speed=RAMP, seed=17
     ),
+    # The paper's raw algorithm: no gate, no robust weight, no health monitor, no trace bound.
+    "paper algorithm, case 1": LaneSpec.paper_algorithm(seed=1),
+    "paper algorithm, case 2": LaneSpec.paper_algorithm(speed=RAMP, seed=2),
+    "paper algorithm, case 3": LaneSpec.paper_algorithm(
+        speed=SpeedProfile.constant(0.95), release_time=10.0, seed=3
+    ),
+    "paper algorithm, full order 1, ramp": LaneSpec.paper_algorithm(
+        plant="full_order", configuration=1, speed=RAMP, seed=12
+    ),
+    # One sensor spike at 1.3 Vf, adaptive (the STR measures y + spike once).
+    "spike 1e30: gated (out of range)": LaneSpec(seed=3, sensor_spike=(SPIKE_AT, 1e30)),
+    "spike 10 g: gated": LaneSpec(seed=3, sensor_spike=(SPIKE_AT, 10.0)),
+    "spike NaN: gated (not finite)": LaneSpec(seed=3, sensor_spike=(SPIKE_AT, math.nan)),
+    "spike 1 g: passes the gate, gross error": LaneSpec(seed=3, sensor_spike=(SPIKE_AT, 1.0)),
+    "spike 1e30, no gate: gross error": LaneSpec(
+        seed=3,
+        sensor_spike=(SPIKE_AT, 1e30),
+        **NO_GATE,  # type: ignore[arg-type]
+    ),
+    "spike 0.02 g, no gate: Huber weight": LaneSpec(
+        seed=3,
+        sensor_spike=(SPIKE_AT, 0.02),
+        **NO_GATE,  # type: ignore[arg-type]
+    ),
+    "spike 1e30, gate and robust off: fallback": LaneSpec(
+        seed=3,
+        sensor_spike=(SPIKE_AT, 1e30),
+        **BARE,  # type: ignore[arg-type]
+    ),
+    "spike 1e6, gate and robust off: fallback": LaneSpec(
+        seed=3,
+        sensor_spike=(SPIKE_AT, 1e6),
+        **BARE,  # type: ignore[arg-type]
+    ),
+    "spike 10 g, paper algorithm": LaneSpec.paper_algorithm(seed=3, sensor_spike=(SPIKE_AT, 10.0)),
+    "fixed gain, spike 1e30: gated": LaneSpec(
+        controller="fixed_gain", seed=4, sensor_spike=(SPIKE_AT, 1e30)
+    ),
+    "open loop, spike 10 g: gated": LaneSpec(
+        controller="open_loop", seed=5, sensor_spike=(100, 10.0)
+    ),
 }
 NAMES = list(LANES)
 #: Lanes whose every operation is the scalar one (no BLAS product in the scalar step).
-EXACT = {"open loop (diverges)", "ramp + release, fixed gain"}
+EXACT = {
+    "open loop (diverges)",
+    "ramp + release, fixed gain",
+    "fixed gain, spike 1e30: gated",
+    "open loop, spike 10 g: gated",
+}
+#: The samples whose error and command hold a spike (its sample and the two regressors that
+#: hold it): compared sample by sample, as their size would hide the rest of the run.
+SPIKED = {name: spec.sensor_spike[0] for name, spec in LANES.items() if spec.sensor_spike}
 #: Lanes whose closed loop itself amplifies round-off, compared over their first samples:
 #: the adaptive controllers on the full-order plant. The STR there adapts a 4-parameter law
 #: to a 14-state plant with nearly unexcited directions; round-off grows by ~1e3 every 12 s
@@ -96,6 +156,7 @@ SENSITIVE = {
     "full order 2, release 2 -> 3, STR": 2000,
     "full order 3, 1.3 Vf, STR": 2000,
     "full order 1, indirect": 1000,
+    "paper algorithm, full order 1, ramp": 2000,
 }
 
 
@@ -107,6 +168,19 @@ def relative_difference(batch: np.ndarray, scalar: np.ndarray) -> float:
     scale = float(np.max(np.abs(scalar[ok]))) if np.any(ok) else 0.0
     diff = float(np.max(np.abs(batch[ok] - scalar[ok]))) if np.any(ok) else 0.0
     return diff / scale if scale > 0.0 else diff
+
+
+def spiked_relative_difference(batch: np.ndarray, scalar: np.ndarray, at: int | None) -> float:
+    """:func:`relative_difference`, with the three samples of a spike compared sample-wise."""
+    n = scalar.shape[0]
+    if at is None or at >= n:
+        return relative_difference(batch, scalar)
+    rest = np.ones(n, dtype=bool)
+    rest[at : at + 3] = False
+    spiked = max(
+        relative_difference(batch[j : j + 1], scalar[j : j + 1]) for j in range(at, min(n, at + 3))
+    )
+    return max(relative_difference(batch[rest], scalar[rest]), spiked)
 
 
 @pytest.fixture(scope="module")
@@ -148,12 +222,26 @@ def test_lane_reproduces_scalar_run(name: str, batch_traces: tuple) -> None:
     tol = 0.0 if name in EXACT else TOLERANCE
     if s.status is not LaneStatus.COMPLETED and name not in EXACT:
         tol = DIVERGING_TOLERANCE
+    at = SPIKED.get(name)
     for field in ("y", "u_commanded", "u_applied", "theta", "prediction_error", "beta"):
-        diff = relative_difference(getattr(br, field)[:n], getattr(sr, field)[:n])
+        diff = spiked_relative_difference(getattr(br, field)[:n], getattr(sr, field)[:n], at)
         # (the prediction error of a non-adapting step is a BLAS dot product in the STR)
         limit = max(tol, TOLERANCE) if field == "prediction_error" else tol
         assert diff <= limit, f"{name}: {field} differs by {diff:.2e} (tolerance {limit:g})"
     np.testing.assert_array_equal(br.speed_ratio, sr.speed_ratio)
+    if s.safeguards is None:  # the indirect controller
+        assert b.safeguards is None
+        return
+    bg, sg = b.safeguards, s.safeguards
+    assert bg is not None
+    # What the safeguards decided, sample for sample: the gate's verdicts and the fallbacks
+    # exactly (the gross-error exclusion is in the adapting flags above), the Huber weight
+    # and the error scale to round-off.
+    np.testing.assert_array_equal(bg.gated[:n], sg.gated[:n], err_msg="gated")
+    np.testing.assert_array_equal(bg.fallback[:n], sg.fallback[:n], err_msg="fallback")
+    for field in ("update_weight", "error_scale"):
+        diff = relative_difference(getattr(bg, field)[:n], getattr(sg, field)[:n])
+        assert diff <= max(tol, TOLERANCE), f"{name}: {field} differs by {diff:.2e}"
 
 
 def test_stable_adaptive_lanes_meet_the_stated_tolerance(batch_traces: tuple) -> None:
@@ -168,6 +256,68 @@ def test_stable_adaptive_lanes_meet_the_stated_tolerance(batch_traces: tuple) ->
                 )
                 worst = max(worst, d)
     assert 0.0 < worst <= TOLERANCE
+
+
+#: Samples the gate refuses in each spiked lane (test_str_outliers.py: NaN and inf are not
+#: finite, 1e30 leaves the range, 10 g moves too fast; 1 g passes).
+GATED = {
+    "spike 1e30: gated (out of range)": 1,
+    "spike 10 g: gated": 1,
+    "spike NaN: gated (not finite)": 1,
+    "spike 1 g: passes the gate, gross error": 0,
+    "spike 1e30, no gate: gross error": 0,
+    "spike 0.02 g, no gate: Huber weight": 0,
+    "spike 1e30, gate and robust off: fallback": 0,
+    "fixed gain, spike 1e30: gated": 1,
+    "open loop, spike 10 g: gated": 1,
+}
+FALLING_BACK = (
+    "spike 1e30, gate and robust off: fallback",
+    "spike 1e6, gate and robust off: fallback",
+)
+
+
+def test_each_safeguard_acts_as_in_the_scalar_core(batch_traces: tuple) -> None:
+    """Each spike meets the safeguard it is meant for, in the batch as in the scalar STR."""
+    batch, scalar, result = batch_traces
+    for name, count in GATED.items():
+        k = NAMES.index(name)
+        assert scalar[name].safeguards.gated_samples == count, name
+        assert result.gated_samples[k] == count, name
+    # A gated or gross sample stays out of the estimator: no update at the spike nor in the
+    # two steps whose regressor holds it (a spike that passes the gate is in the regressor,
+    # so the next errors are gross too); the updates resume after.
+    for name in (
+        "spike 1e30: gated (out of range)",
+        "spike 10 g: gated",
+        "spike NaN: gated (not finite)",
+        "spike 1 g: passes the gate, gross error",
+        "spike 1e30, no gate: gross error",
+    ):
+        adapting = batch[name].result.adapting
+        assert adapting[SPIKE_AT - 1] and not adapting[SPIKE_AT : SPIKE_AT + 3].any(), name
+        assert adapting[SPIKE_AT + 3 : SPIKE_AT + 10].any(), name
+        assert np.array_equal(adapting, scalar[name].result.adapting)
+    # Between the Huber threshold and the gross-error one: an update with a weight below 1.
+    huber = batch["spike 0.02 g, no gate: Huber weight"].safeguards
+    weight = huber.update_weight[SPIKE_AT]
+    assert 0.0 < weight < 0.5
+    assert weight == pytest.approx(
+        scalar["spike 0.02 g, no gate: Huber weight"].safeguards.update_weight[SPIKE_AT],
+        rel=1e-9,
+    )
+    # Gate and robust weight off: the wrecked estimate is caught at the spike and the law
+    # falls back until the shadow estimate has been healthy for recovery_samples steps.
+    for name in FALLING_BACK:
+        k = NAMES.index(name)
+        assert result.fallbacks[k] == scalar[name].safeguards.fallbacks >= 1, name
+        fallback = batch[name].safeguards.fallback
+        assert not fallback[SPIKE_AT - 1] and fallback[SPIKE_AT], name
+        assert not fallback[-1]
+    # Clean lanes: nothing gated, no fallback.
+    for name in ("case 1 constant 1.3 Vf, adaptive", "case 2 ramp, switch at Vf"):
+        k = NAMES.index(name)
+        assert result.gated_samples[k] == 0 and result.fallbacks[k] == 0
 
 
 def test_protocol_events_happen_at_their_samples(batch_traces: tuple) -> None:
@@ -298,5 +448,5 @@ def test_full_order_sensitivity_is_the_scalar_cores_own() -> None:
     assert batch.traces is not None
     y = batch.traces[0].result.y
     assert relative_difference(y[:2000], ref[:2000]) <= TOLERANCE
-    assert self_diff > 1e-6  # the scalar core is as sensitive to one ulp
+    assert self_diff > 1e-8  # the scalar core is as sensitive to one ulp (measured 2.3e-7)
     assert relative_difference(y, ref) < 1e3 * self_diff

@@ -9,7 +9,7 @@ import pytest
 
 from flutter_core.batch_kernels import full_order_matrices, reduced_coefficients, rls_update
 from flutter_core.batch_noise import NoiseStreams
-from flutter_core.batch_spec import LaneSpec, SpeedProfile
+from flutter_core.batch_spec import PAPER_ALGORITHM, LaneSpec, SpeedProfile
 from flutter_core.errors import ConfigurationError, FlutterCoreError
 from flutter_core.flight import (
     FlightCondition,
@@ -20,6 +20,8 @@ from flutter_core.flight import (
 from flutter_core.full_order import FullOrderPlant, full_order_model
 from flutter_core.plant import ReducedOrderPlant
 from flutter_core.rls import RecursiveLeastSquares
+from flutter_core.selftuner import StrConfig
+from flutter_core.str_health import HealthLimits
 
 
 def _lanes_rls(n: int, lanes: int, seed: int) -> tuple[np.ndarray, ...]:
@@ -89,10 +91,54 @@ def test_rls_update_is_recursive_least_squares(n: int, limit: float) -> None:
             assert np.trace(p[k]) <= limit * (1 + 1e-12)
 
 
+@pytest.mark.parametrize("n", [4, 6])
+def test_weighted_update_is_recursive_least_squares(n: int) -> None:
+    """Weight q < 1: RecursiveLeastSquares.update(x, y, q), in its operations' order."""
+    p, theta, rng = _lanes_rls(n, 5, 8)
+    q = np.array([1.0, 0.5, 0.1, 1e-6, 0.9])
+    refs = [
+        RecursiveLeastSquares(
+            n, forgetting_factor=0.985, p0=p[k], theta0=theta[k], trace_limit=50.0
+        )
+        for k in range(5)
+    ]
+    for _ in range(50):
+        x = rng.standard_normal((5, n))
+        y = rng.standard_normal(5)
+        err, ok = _update(theta, p, x, y, beta=0.985, weight=q, limit=50.0)
+        assert ok.all()
+        for k, ref in enumerate(refs):
+            assert err[k] == pytest.approx(
+                ref.update(x[k], y[k], float(q[k])), rel=1e-12, abs=1e-12
+            )
+    for k, ref in enumerate(refs):
+        np.testing.assert_allclose(theta[k], ref.theta, rtol=1e-10, atol=1e-12)
+        np.testing.assert_allclose(p[k], ref.covariance, rtol=1e-10, atol=1e-12)
+
+
+def test_update_refuses_what_the_scalar_class_refuses() -> None:
+    """A non-finite datum or a weight outside (0, 1]: the lane is left as it was (ok False)."""
+    p, theta, rng = _lanes_rls(4, 5, 9)
+    p0, th0 = p.copy(), theta.copy()
+    x = rng.standard_normal((5, 4))
+    y = rng.standard_normal(5)
+    x[0, 2] = math.nan
+    y[1] = math.inf
+    q = np.array([1.0, 1.0, 0.0, 1.5, 1.0])
+    _, ok = _update(theta, p, x, y, beta=0.985, weight=q, limit=math.inf)
+    assert list(ok) == [False, False, False, False, True]
+    np.testing.assert_array_equal(p[:4], p0[:4])
+    np.testing.assert_array_equal(theta[:4], th0[:4])
+    for k in range(4):
+        ref = RecursiveLeastSquares(4, forgetting_factor=0.985, p0=p0[k], theta0=th0[k])
+        with pytest.raises(FlutterCoreError):
+            ref.update(x[k], y[k], float(q[k]))
+
+
 def test_weighted_update_is_rls_on_scaled_data() -> None:
     """Weight q is the update with regressor and target scaled by sqrt(q) (Huber's form)."""
     p, theta, rng = _lanes_rls(4, 5, 2)
-    q = np.array([1.0, 0.5, 0.1, 0.0, 0.9])
+    q = np.array([1.0, 0.5, 0.1, 1e-3, 0.9])
     refs = [
         RecursiveLeastSquares(4, forgetting_factor=0.985, p0=p[k], theta0=theta[k])
         for k in range(5)
@@ -229,6 +275,35 @@ def test_lane_spec_events_and_validation() -> None:
         {"beta": 1.5},
         {"release_beta_min": 0.99},
         {"actuator_limit": 0.0},
+    ]
+    for kwargs in bad:
+        with pytest.raises(ConfigurationError):
+            LaneSpec(**kwargs)  # type: ignore[arg-type]
+
+
+def test_lane_spec_safeguards_are_the_str_configs() -> None:
+    """Defaults are StrConfig's; paper_algorithm is StrConfig.paper_algorithm; spikes checked."""
+    names = ("y_limit", "rate_limit", "huber_k", "reject_k", "scale_window", "health")
+    default, paper = StrConfig(), StrConfig.paper_algorithm()
+    lane = LaneSpec().str_config()
+    raw = LaneSpec.paper_algorithm().str_config()
+    for name in (*names, "trace_limit", "dt"):
+        assert getattr(lane, name) == getattr(default, name), name
+        assert getattr(raw, name) == getattr(paper, name), name
+    assert LaneSpec(**PAPER_ALGORITHM).str_config() == raw  # type: ignore[arg-type]
+    limits = HealthLimits(good_dwell=7)
+    assert LaneSpec(health=limits, scale_window=9).str_config().health is limits
+    assert LaneSpec(dt=0.02).str_config().dt == 0.02  # the gate's rate bound is per second
+    assert LaneSpec(sensor_spike=[5, 1]).sensor_spike == (5, 1.0)  # type: ignore[arg-type]
+    bad = [
+        {"sensor_spike": (5,)},
+        {"sensor_spike": (-1, 1.0)},
+        {"sensor_spike": (2.5, 1.0)},
+        {"sensor_spike": (5, 1.0), "controller": "indirect"},
+        {"scale_window": 2},
+        {"huber_k": -1.0},
+        {"y_limit": 0.0},
+        {"health": "on"},
     ]
     for kwargs in bad:
         with pytest.raises(ConfigurationError):
