@@ -23,11 +23,12 @@ in :mod:`~flutter_core.batch` calls a driver once per block of noise.
 :func:`health_reason` and :func:`health_observe` (:func:`~flutter_core.gmv.quadratic_radius`
 with its ``cmath`` values, :meth:`~flutter_core.str_health.HealthMonitor.assess` and
 :meth:`~flutter_core.str_health.HealthMonitor.observe`). Their settings and state are rows of
-small arrays with the columns named there. The functions a stage inlines take and return
-numbers, not arrays: an array bound inside an inlined function with branches costs two
-atomic reference-count operations per call, which in the loop over lanes was half the cost
-of the safeguards (measured: the health monitor's rule 33 ns per lane-sample with arrays,
-under 2 ns without).
+small arrays with the columns named there. The stages allocate nothing and are compiled
+without numba's reference counting (``_nrt=False``): the counts of the ~30 arrays the STR
+step is passed cost ~6 ns per lane-sample, and in a function that counts references an array
+bound in an inlined function with branches costs two atomic operations per lane (measured:
+the health monitor's rule 33 ns per lane-sample, under 2 ns without). The safeguards'
+functions that other code may inline take and return numbers.
 
 **The median is compared, not computed.** The scale is ``s = 1.4826 m`` with ``m`` the median
 of the last ``n`` values ``|e|``; a step needs it for two comparisons, ``|e| > reject_k s``
@@ -52,7 +53,7 @@ its compiled copy of the old kernel. Every kernel the drivers call is therefore 
 Lane status codes: :data:`RUNNING`, :data:`COMPLETED`, :data:`DIVERGED`,
 :data:`ESTIMATOR_FAILED` (the indirect controller's RLS update overflowed; the scalar class
 raises :class:`~flutter_core.errors.FlutterCoreError` there; the STR answers an overflow
-with its health monitor and never stops).
+with its health monitor and does not stop for it).
 """
 
 # ruff: noqa: PLR0917
@@ -76,6 +77,7 @@ __all__ = [
     "MODE_ADAPTIVE",
     "MODE_FIXED_GAIN",
     "MODE_OPEN_LOOP",
+    "REDUCED_LANE_BLOCK",
     "RUNNING",
     "full_order_matrices",
     "gate_check",
@@ -108,10 +110,13 @@ MODE_ADAPTIVE = 2
 #: ``IndirectAdaptiveGmv._WARMUP``).
 WARMUP = 3
 
-#: Lanes advanced together through a block of samples (their state stays in cache). A
-#: safeguarded STR lane holds about 2 KiB, so 32 lanes stay in a 48 KiB L1 cache: measured
-#: 5-10 % faster than 128 lanes on both plants (bench_batch.py, 2026-12-16).
+#: Lanes advanced together through a block of samples (their state stays in cache), full-order
+#: plant. A safeguarded STR lane holds about 2 KiB, so 32 lanes stay in a 48 KiB L1 cache:
+#: measured 5-10 % faster than 128 lanes on both plants (bench_batch.py, 2026-12-16).
 LANE_BLOCK = 32
+#: The same for the reduced-order plant, whose lanes have less besides the STR: 16 lanes
+#: measured 1-6 % faster than 32, on the full-order plant up to 10 % slower.
+REDUCED_LANE_BLOCK = 16
 
 # The flight-condition map of flight.modal_parameters_at, as the same floats.
 _REF_RATIO = _flight.REFERENCE_SPEED_RATIO
@@ -1572,7 +1577,7 @@ def run_reduced_str_chunk(
 
     ``noise[k, d - d0]`` is draw ``d`` of lane ``k``; sample ``i`` advances with draw
     ``i + 1``. Per block of ``SUB_CHUNK`` samples the class conditions are tabulated, then
-    each block of ``LANE_BLOCK`` lanes runs through those samples.
+    each block of ``REDUCED_LANE_BLOCK`` lanes runs through those samples.
     """
     status, stop, steps, limit, _speed, _release = lanes
     c_speed, c_release, variation, cur_r, cur_rel, coef, std, state, cls = plant
@@ -1592,8 +1597,8 @@ def run_reduced_str_chunk(
         s1 = min(i1, s0 + SUB_CHUNK)
         _reduced_class_table(s0, s1, dt, c_speed, c_release, variation, cur_r, cur_rel, coef,
                              table)
-        for k0 in range(0, n, LANE_BLOCK):
-            k1 = min(n, k0 + LANE_BLOCK)
+        for k0 in range(0, n, REDUCED_LANE_BLOCK):
+            k1 = min(n, k0 + REDUCED_LANE_BLOCK)
             for i in range(s0, s1):
                 j = i - s0
                 _str_events(k0, k1, i, status, switch_index, release_signal, mode, release_step)
@@ -1792,8 +1797,8 @@ def run_reduced_indirect_chunk(
         s1 = min(i1, s0 + SUB_CHUNK)
         _reduced_class_table(s0, s1, dt, c_speed, c_release, variation, cur_r, cur_rel, coef,
                              table)
-        for k0 in range(0, n, LANE_BLOCK):
-            k1 = min(n, k0 + LANE_BLOCK)
+        for k0 in range(0, n, REDUCED_LANE_BLOCK):
+            k1 = min(n, k0 + REDUCED_LANE_BLOCK)
             for i in range(s0, s1):
                 j = i - s0
                 _indirect_events(k0, k1, i, status, switch_index, mode)
