@@ -40,39 +40,30 @@ What a lane cannot express, and what therefore runs on the scalar path:
 * **an RLS breakdown** (a lane that ends ``ESTIMATOR_FAILED``): the batch freezes the lane,
   the scalar STR's health monitor carries on and the scalar indirect controller raises (the
   row's ``error``), so the seam reruns the point on the scalar path;
-* **the STR's safeguards** (plausibility gate, Huber-weighted update, health monitor, on by
-  default in the scalar :class:`~flutter_core.selftuner.StrConfig`): ``LaneSpec`` has no field
-  for them and the batch kernels do not have them yet. They change nothing in an
-  ``open_loop`` or ``indirect`` run (neither uses them), and nothing in a ``fixed_gain`` run
-  until the gate refuses a sample (only the gate acts on the fixed-gain law): the seam reruns
-  such a lane on the scalar path (:func:`gated_sample`). In an ``adaptive`` run the Huber
-  weight acts in normal operation, so every ``adaptive`` lane is the batch's STR (the
-  scalar STR with those three switched off, the trace bound kept) until the kernels have
-  the safeguards (``flutter_campaign/README.md``, "The batch seam").
+* **the STR's safeguards** (plausibility gate, Huber-weighted update with gross-error
+  exclusion, health monitor; ``docs/str-safety.md``) are in the lanes: ``LaneSpec``'s
+  defaults are :class:`~flutter_core.selftuner.StrConfig`'s, so a ``fixed_gain`` or
+  ``adaptive`` lane is the scalar STR of the same point, gate, robust update, health
+  monitor and fallback included (``docs/batch-simulator.md``).
 """
 
 from __future__ import annotations
 
 from typing import TYPE_CHECKING
 
-import numpy as np
-
 from flutter_core.errors import FlutterCoreError
 from flutter_core.flight import ParameterVariation
-from flutter_core.selftuner import P0Choice, StrConfig
+from flutter_core.selftuner import P0Choice
 
 from .points import CampaignPoint
 
 if TYPE_CHECKING:
-    from numpy.typing import NDArray
-
     from flutter_core.batch_spec import LaneSpec
 
-__all__ = ["BATCH_CONTROLLERS", "gated_sample", "lane_spec", "scalar_reason", "try_lane_spec"]
+__all__ = ["BATCH_CONTROLLERS", "lane_spec", "scalar_reason", "try_lane_spec"]
 
 #: Controllers the batch simulator has (``lqg`` runs on the scalar path).
 BATCH_CONTROLLERS = ("open_loop", "fixed_gain", "adaptive", "indirect")
-_GATE = StrConfig()  # the scalar seam's gate bounds: y_limit, rate_limit (StrConfig defaults)
 
 
 def scalar_reason(point: CampaignPoint) -> str | None:
@@ -141,25 +132,3 @@ def try_lane_spec(point: CampaignPoint) -> LaneSpec | None:
         return lane_spec(point)
     except FlutterCoreError:
         return None
-
-
-def gated_sample(point: CampaignPoint, y: NDArray[np.float64]) -> int | None:
-    """First sample of ``y`` that the scalar STR's plausibility gate would refuse, or ``None``.
-
-    ``y`` is a batch lane's recorded output up to its stop. Up to the first refused sample the
-    scalar STR and the batch lane (which has no gate) run the same loop, so this is where a
-    ``fixed_gain`` lane would part from the scalar run; ``None`` for the other controllers
-    (``open_loop`` and ``indirect`` have no gate; ``adaptive`` lanes are the batch's STR, gate
-    and all, module docstring). The gate (:mod:`flutter_core.plausibility`)
-    refuses a non-finite sample, ``|y| > y_limit``, or a step from the last accepted sample
-    larger than ``rate_limit * dt`` per sample since it; until the first refusal every
-    earlier sample was accepted, so the step is the one from the sample before.
-    """
-    if point.controller != "fixed_gain":
-        return None
-    step_bound = float(_GATE.rate_limit) * float(point.dt)
-    bad = ~np.isfinite(y) | (np.abs(y) > _GATE.y_limit)
-    if y.size > 1:
-        bad[1:] |= np.abs(np.diff(y)) > step_bound
-    hits = np.flatnonzero(bad)
-    return int(hits[0]) if hits.size else None

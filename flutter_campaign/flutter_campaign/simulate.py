@@ -7,9 +7,9 @@ it (:data:`SIMULATORS`), with the same result columns
 * ``batch`` (the default): the batch simulator (:func:`flutter_core.batch.simulate_batch`),
   many points as the lanes of one call (:mod:`flutter_campaign.lanes` builds them). A point
   the batch cannot run (``lqg``; a lane the core refuses) or whose lane would part from the
-  scalar run (an estimator breakdown; a fixed-gain sample the scalar STR's plausibility gate
-  refuses) runs on the scalar path, so its row is the scalar one. ``adaptive`` rows are the
-  batch STR's, which lacks the scalar STR's safeguards for now (:mod:`flutter_campaign.lanes`);
+  scalar run (the indirect controller's estimator breakdown) runs on the scalar path, so its
+  row is the scalar one. The STR lanes have the scalar STR's safeguards
+  (:mod:`flutter_campaign.lanes`);
 * ``scalar``: the scalar core, one closed loop at a time
   (:func:`flutter_core.simulation.simulate_closed_loop`).
 
@@ -83,7 +83,7 @@ from flutter_core.selftuner import (
 )
 from flutter_core.simulation import ClosedLoopResult, ScheduledEvent, simulate_closed_loop
 
-from .lanes import gated_sample, try_lane_spec
+from .lanes import try_lane_spec
 from .points import CampaignPoint, undefined_reason
 
 if TYPE_CHECKING:
@@ -104,11 +104,11 @@ __all__ = [
 SIMULATORS = ("batch", "scalar")
 #: The one :func:`simulate_points` uses unless told.
 DEFAULT_SIMULATOR = "batch"
-#: Names of the simulators, as stored in a results manifest. Bump ``batch`` when the batch
-#: kernels' STR changes what a lane computes (the safeguards: plausibility gate, robust
-#: update, health monitor, coming to the batch kernels), so that no directory mixes rows.
+#: Names of the simulators, as stored in a results manifest. Bump one when what its runs
+#: compute changes, so that no directory mixes rows (``batch/2``: the STR lanes gained the
+#: scalar STR's safeguards).
 _SIMULATOR_IDS = {
-    "batch": "flutter_core.batch.simulate_batch/1",
+    "batch": "flutter_core.batch.simulate_batch/2",
     "scalar": "flutter_core.simulation.simulate_closed_loop/1",
 }
 #: The default simulator's name.
@@ -183,9 +183,8 @@ def simulate_points_batch(
     group is cut into calls of at most :data:`_MAX_LANES` lanes and :data:`_RECORD_BUDGET`
     bytes of records. A point goes to the scalar path (:func:`_simulate_one`) when it has no
     lane (:func:`flutter_campaign.lanes.try_lane_spec`), when its lane's RLS update broke
-    down (the scalar STR's health monitor carries on there, and the scalar indirect
-    controller's error is the row's text), or when the scalar STR's plausibility gate would
-    have refused a sample of a fixed-gain lane (:func:`flutter_campaign.lanes.gated_sample`).
+    down (the indirect controller's: the scalar class raises, and its error is the row's
+    text).
 
     Parameters
     ----------
@@ -259,9 +258,6 @@ def _lane_row(point: CampaignPoint, trace: LaneTrace, counts: Counter[str]) -> d
 
     if trace.status is LaneStatus.ESTIMATOR_FAILED:
         counts["scalar: estimator breakdown in the batch lane"] += 1
-        return _simulate_one(point)
-    if gated_sample(point, trace.result.y[: trace.stop_index]) is not None:
-        counts["scalar: the STR's plausibility gate acts"] += 1
         return _simulate_one(point)
     counts["batch"] += 1
     return _row(point, trace.result)

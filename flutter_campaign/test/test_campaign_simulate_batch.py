@@ -9,12 +9,9 @@ row from each lane's recorded trajectory with the scalar seam's own code, so:
   relative 1e-6 (NaN = NaN, inf = inf): for ``open_loop``, ``fixed_gain`` and ``indirect`` on
   both plants, constant speed and ramps, stores releases, plant-parameter errors, noise and
   tuning, divergence and adaptive onsets;
-* ``adaptive``: the batch STR lacks the scalar STR's safeguards (plausibility gate, Huber
-  update, health monitor; coming to the batch kernels). Its rows equal the scalar seam's to
-  1e-6 with those switched off in the scalar STR, and differ from the default scalar STR by
-  at most the bound measured here. That test is the tripwire: when the kernels get the
-  safeguards, the difference falls below 1e-6, it fails, and asks for the 1e-6 test and a new
-  ``SIMULATORS`` identity.
+* ``adaptive``: the batch STR has the scalar STR's safeguards (plausibility gate, Huber
+  update with gross-error exclusion, health monitor), so its rows equal the default scalar
+  STR's to the same 1e-6, and with the safeguards switched off in both, too.
 """
 
 from __future__ import annotations
@@ -285,9 +282,8 @@ def test_batch_rows_equal_the_scalar_rows(scalar_rows: list[dict[str, Any]]) -> 
     routes: Counter[str] = Counter()
     batch = simulate_points_batch(AGREEING, routes=routes)
     assert not _mismatches(AGREEING, batch, scalar_rows)
-    # Three fixed-gain lanes on the full-order plant diverge through samples the scalar STR's
-    # gate refuses: they ran on the scalar path (next test). The rest is the batch's.
-    assert routes == {"batch": len(AGREEING) - 3, "scalar: the STR's plausibility gate acts": 3}
+    # Every point is the batch's, the fixed-gain lanes the gate acts on included (next test).
+    assert routes == {"batch": len(AGREEING)}
     # The cases cover what they claim: divergences, releases, a controller that never adapts.
     assert any(r["diverged"] for r in batch) and any(r["stable"] for r in batch)
     assert any(
@@ -297,11 +293,10 @@ def test_batch_rows_equal_the_scalar_rows(scalar_rows: list[dict[str, Any]]) -> 
     )
 
 
-def test_a_fixed_gain_lane_the_plausibility_gate_would_touch_runs_on_the_scalar_path() -> None:
+def test_a_lane_the_plausibility_gate_acts_on_is_the_scalar_run() -> None:
     # Configuration 2, stores released on a ramp at 15 s: the loop diverges by 16.6 s, and
-    # three samples before, a step of y exceeds the gate's 300 g/s x dt. From there the
-    # scalar STR's fixed-gain law uses its prediction, the gateless batch lane the sample.
-    # An adaptive lane is the batch STR's throughout (no safeguards yet): it stays.
+    # samples before, a step of y exceeds the gate's 300 g/s x dt. From there the STR answers
+    # from its prediction, in the batch lane as in the scalar run.
     points = [
         _full(
             c,
@@ -315,15 +310,15 @@ def test_a_fixed_gain_lane_the_plausibility_gate_would_touch_runs_on_the_scalar_
         for c in ("fixed_gain", "adaptive")
         for s in (0, 1)
     ]
-    spec = lanes.lane_spec(points[0])
-    trace = simulate_batch([spec], record=True).traces[0]  # type: ignore[index]
-    gated = lanes.gated_sample(points[0], trace.result.y[: trace.stop_index])
-    assert gated is not None and trace.stop_index - 5 < gated < trace.stop_index
-    assert lanes.gated_sample(points[2], trace.result.y[: trace.stop_index]) is None
+    specs = [lanes.lane_spec(p) for p in points]
+    result = simulate_batch(specs, record=True)
+    assert result.traces is not None
+    gated = [0 if t.safeguards is None else t.safeguards.gated_samples for t in result.traces]
+    assert gated[0] > 0 and gated[1] > 0, gated  # the gate acted in the fixed-gain lanes
     routes: Counter[str] = Counter()
     rows = simulate_points_batch(points, routes=routes)
-    assert routes == {"scalar: the STR's plausibility gate acts": 2, "batch": 2}
-    assert rows[:2] == simulate_points(points[:2], simulator="scalar")
+    assert routes == {"batch": 4}
+    assert not _mismatches(points, rows, simulate_points(points, simulator="scalar"))
 
 
 def test_rows_do_not_depend_on_the_batch_they_ran_in(monkeypatch: pytest.MonkeyPatch) -> None:
@@ -360,36 +355,24 @@ def _without_safeguards(point: CampaignPoint) -> StrConfig:
 _SCALAR_CONFIG = simulate._config
 
 
-def test_adaptive_rows_equal_the_scalar_str_without_its_safeguards(
-    monkeypatch: pytest.MonkeyPatch,
-) -> None:
-    # What the batch STR is today: the STR with the trace bound and without the gate, the
-    # Huber update and the health monitor. Every other factor reaches the adaptive lanes
-    # right: the beta schedule at the release, the onset, P0, the trace bound.
+def test_adaptive_rows_equal_the_default_scalar_str() -> None:
+    # The STR as shipped: gate, Huber update, health monitor, in the lanes and in the scalar
+    # run. Every other factor reaches the adaptive lanes right: the beta schedule at the
+    # release, the onset, P0, the trace bound.
     batch = simulate_points_batch(ADAPTIVE)
-    monkeypatch.setattr(simulate, "_config", _without_safeguards)
     scalar = simulate_points(ADAPTIVE, simulator="scalar")
     assert not _mismatches(ADAPTIVE, batch, scalar)
 
 
-#: Measured 2026-12-16 on ADAPTIVE: the largest relative difference of a float column
-#: between the batch seam (no safeguards) and the default scalar STR. NOT YET TESTABLE to
-#: 1e-6: the batch kernels do not have the safeguards. Worst: 0.57, the 1.1 Vf, gain -60 %, no
-#: trace bound case, whose Huber-weighted estimate settles elsewhere (cost ratio).
-ADAPTIVE_KNOWN_DIFFERENCE = 0.75
-
-
-def test_adaptive_rows_differ_from_the_default_scalar_str_by_the_known_bound() -> None:
+def test_the_safeguards_matter_in_the_adaptive_rows(monkeypatch: pytest.MonkeyPatch) -> None:
+    # Without them the scalar STR is another controller (the Huber weight acts in normal
+    # operation): a batch that dropped them would fail the test above, and this one shows
+    # that the test can tell.
     batch = simulate_points_batch(ADAPTIVE)
-    scalar = simulate_points(ADAPTIVE, simulator="scalar")
-    worst, flags = _worst(batch, scalar)
-    assert not flags, flags  # same stability, divergence times and onsets
-    assert worst <= ADAPTIVE_KNOWN_DIFFERENCE
-    assert worst > RTOL, (
-        "the batch STR now agrees with the default scalar STR: the safeguards have landed in "
-        "the batch kernels. Compare ADAPTIVE like AGREEING (1e-6), drop the known bound and "
-        "lanes.gated_sample's fallback, and bump simulate's batch identity."
-    )
+    monkeypatch.setattr(simulate, "_config", _without_safeguards)
+    bare = simulate_points(ADAPTIVE, simulator="scalar")
+    worst, _flags = _worst(batch, bare)
+    assert worst > 100 * RTOL
 
 
 # -- BatchResult's own metrics -------------------------------------------------------------
