@@ -15,6 +15,13 @@ batch is :func:`flutter_core.batch.simulate_batch` on ``--lanes`` lanes, its who
 measured alternately, ``--repeats`` times, so that a change of machine load hits both; the
 ratio is reported per pair and of the medians, on the wall clock and on this process's CPU
 time (on a shared machine the CPU-time figures are the less disturbed ones).
+
+The machine's throughput (``--workers``, default 2, the cores of this machine): the same lanes
+split into one shard per worker of an embedded Dask ``LocalCluster`` (one single-threaded
+process per core, each warmed first), timed from submission to the last result. The targets'
+10^7 samples/s are "on this 2-core machine", so this is the figure they are judged on; the
+ratios stay per core (one batch process against one scalar process).
+
 Usage (after ``. scripts/env.sh``)::
 
     python benchmarks/bench_batch.py                  # a few minutes
@@ -69,6 +76,38 @@ def _batch_rate(specs: list[LaneSpec]) -> tuple[float, float]:
     result = simulate_batch(specs)
     wall, cpu = time.perf_counter() - t0, time.process_time() - c0
     return result.samples / wall, result.samples / cpu
+
+
+def _shard_samples(specs: list[LaneSpec]) -> int:
+    """Samples of one shard (runs on a Dask worker)."""
+    return simulate_batch(specs).samples
+
+
+def machine_rate(specs: list[LaneSpec], workers: int, repeats: int) -> list[float]:
+    """Wall-clock samples/s of ``specs`` split over ``workers`` Dask worker processes."""
+    from distributed import Client, LocalCluster  # noqa: PLC0415 - only for this figure
+
+    shards = [specs[k::workers] for k in range(workers)]
+    rates = []
+    with (
+        LocalCluster(
+            n_workers=workers, threads_per_worker=1, processes=True, dashboard_address=None
+        ) as cluster,
+        Client(cluster) as client,
+    ):
+        addresses = list(client.scheduler_info()["workers"])
+        # Warm every worker (compile or load the cached kernels) before timing.
+        client.gather([client.submit(_shard_samples, specs[:2], workers=[a], pure=False)
+                       for a in addresses])  # fmt: skip
+        for _ in range(repeats):
+            t0 = time.perf_counter()
+            futures = [
+                client.submit(_shard_samples, shard, workers=[a], pure=False)
+                for shard, a in zip(shards, addresses, strict=True)
+            ]
+            samples = sum(client.gather(futures))
+            rates.append(samples / (time.perf_counter() - t0))
+    return rates
 
 
 def numpy_str_rate(lanes: int, steps: int) -> float:
@@ -159,6 +198,9 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--full-lanes", type=int, default=512, help="full-order lanes")
     parser.add_argument("--duration", type=float, default=60.0, help="seconds per lane")
     parser.add_argument("--repeats", type=int, default=7)
+    parser.add_argument(
+        "--workers", type=int, default=2, help="Dask worker processes for the machine figure"
+    )
     parser.add_argument("--quick", action="store_true", help="1024/128 lanes, 3 repeats")
     parser.add_argument(
         "--paper", action="store_true", help="the paper's raw STR (no safeguards) on both sides"
@@ -177,6 +219,17 @@ def main(argv: list[str] | None = None) -> int:
     )  # fmt: skip
     for case, lanes in cases:
         run_case(case, lanes=lanes, duration=args.duration, repeats=args.repeats, paper=args.paper)
+    if args.workers > 1:
+        for case, lanes in cases:
+            specs = _specs(case, lanes, args.duration, paper=args.paper)
+            rates = machine_rate(specs, args.workers, max(3, args.repeats // 2))
+            rate = float(np.median(rates))
+            print(f"\n## the machine: {case.name}, {lanes} lanes on {args.workers} Dask workers")
+            print(f"[wall clock] batch samples/s: {_pct(rates)}")
+            print(
+                f"median {rate:.3g} samples/s (target {case.target_rate:.0e}: "
+                f"{'met' if rate >= case.target_rate else 'not met'})"
+            )
     rates = [numpy_str_rate(args.lanes, 500) for _ in range(3)]
     print(f"\n## numpy-only vectorisation (reduced plant + STR step, {args.lanes} lanes)")
     print(f"samples/s: {_pct(rates)}")

@@ -71,14 +71,12 @@ def test_graph_runs_on_the_cluster_agree_with_the_seam(tmp_path: Path) -> None:
     assert ramp["graph_switch_sample"] == ramp["reference_switch_sample"] == 75
     assert open_loop["graph_divergence_sample"] == 227 and open_loop["graph_diverged"]
     assert open_loop["exit_status"] == 0  # the batch verdict (diverged) is the graph's
-    for row in (ramp, open_loop):  # the seam's protocol exactly: the seam's metrics
-        assert row["reference"] == "seam"
+    for row in (ramp, release, open_loop):  # the seam's protocol exactly: the seam's metrics
         for m in sitl.METRICS:
-            assert sitl._same(row[f"graph_{m}"], row[f"seam_{m}"]), m
-    # The release: the graph's STR starts its beta schedule one sample after the seam's.
-    assert release["reference"] == "seam, beta schedule from sample 151"
-    assert release["seam_max_abs_dy"] > 0.0  # ... which is a real difference
-    assert release["graph_stable"] == release["seam_stable"]
+            assert sitl._same(row[f"graph_{m}"], row[f"reference_{m}"]), m
+    # The release: the STR's beta schedule starts on the released wing's first output in
+    # the graph as in the seam (sample 151 of a release at 150), so it agrees exactly too.
+    assert release["graph_stable"] and release["samples_compared"] == 300
     # Two workers ran graphs at the same time, each in its own domain.
     assert len({r["worker_pid"] for r in rows.values()}) == 2
     spans = sorted((r["started"], r["ended"], r["domain_id"]) for r in rows.values())
@@ -96,7 +94,7 @@ def test_graph_runs_on_the_cluster_agree_with_the_seam(tmp_path: Path) -> None:
 def _seed_lost(point: CampaignPoint, *, expect: str | None = None) -> sitl.SitlScenario:
     plan = sitl.scenario_for(point, expect=expect)
     overrides = {k: v for k, v in plan.overrides.items() if k != "seed"}  # the base's seed: 1
-    return sitl.SitlScenario(plan.base, overrides, plan.str_release)
+    return sitl.SitlScenario(plan.base, overrides)
 
 
 def test_a_mapping_that_loses_the_seed_does_not_agree(tmp_path: Path) -> None:

@@ -80,6 +80,7 @@ from flutter_core.selftuner import (
     SelfTuningRegulator,
     StrConfig,
     StrStep,
+    release_schedule_sample,
 )
 from flutter_core.simulation import ClosedLoopResult, ScheduledEvent, simulate_closed_loop
 
@@ -106,10 +107,11 @@ SIMULATORS = ("batch", "scalar")
 DEFAULT_SIMULATOR = "batch"
 #: Names of the simulators, as stored in a results manifest. Bump one when what its runs
 #: compute changes, so that no directory mixes rows (``batch/2``: the STR lanes gained the
-#: scalar STR's safeguards).
+#: scalar STR's safeguards; ``batch/3``, ``scalar/2``: the beta schedule starts on the
+#: released wing's first output, :func:`flutter_core.selftuner.release_schedule_sample`).
 _SIMULATOR_IDS = {
-    "batch": "flutter_core.batch.simulate_batch/2",
-    "scalar": "flutter_core.simulation.simulate_closed_loop/1",
+    "batch": "flutter_core.batch.simulate_batch/3",
+    "scalar": "flutter_core.simulation.simulate_closed_loop/2",
 }
 #: The default simulator's name.
 SIMULATOR = _SIMULATOR_IDS[DEFAULT_SIMULATOR]
@@ -393,7 +395,7 @@ def _events(point: CampaignPoint, switch: int | None) -> list[ScheduledEvent]:
         def signal_release(c: SelfTuningRegulator, _p: object) -> None:
             c.start_stores_release()
 
-        events.append(ScheduledEvent(release, signal_release))
+        events.append(ScheduledEvent(release_schedule_sample(release), signal_release))
     return events
 
 

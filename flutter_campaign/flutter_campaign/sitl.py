@@ -44,18 +44,15 @@ whatever the runner's scenario check refuses (its reason is kept).
 
 The release. The seam's condition schedule makes the plant's step from ``x_R`` to
 ``x_{R+1}`` the first one with the released wing (``R = release_time / dt``), and the STR
-starts its ``beta`` schedule on the step that answers ``y_R``. The plant node switches the
+starts its ``beta`` schedule on the step that answers ``y_{R+1}``, the released wing's first
+output (:func:`flutter_core.selftuner.release_schedule_sample`). The plant node switches the
 wing *before producing* the sample the release event names, and the STR starts its schedule
-on that sample. Mapping the release to sample ``R + 1`` gives the seam's plant exactly; the
-STR's schedule then starts one sample after the seam's. ``open_loop`` and ``fixed_gain`` do
-not use ``beta``, so they agree exactly; for ``adaptive`` the reference is the seam's loop
-with the STR's schedule started at ``R + 1`` (column ``reference``), and the seam's own
-metrics stay in the row beside it.
+on that sample. Mapping the release to sample ``R + 1`` therefore gives the seam's plant and
+the seam's STR exactly.
 """
 
 from __future__ import annotations
 
-import dataclasses
 import math
 import os
 import socket
@@ -81,7 +78,7 @@ if TYPE_CHECKING:
 
     from flutter_analysis.bagdata import RunData
     from flutter_bringup.domains import DomainRange
-    from flutter_core.simulation import ClosedLoopResult, ScheduledEvent
+    from flutter_core.simulation import ClosedLoopResult
 
 __all__ = [
     "EXIT_SITL_DISAGREES",
@@ -161,22 +158,10 @@ class SitlScenario:
         Installed scenario name (``constant_speed`` or ``full_order_constant``).
     overrides : dict
         ``node.param`` and run-setting overrides (``run_scenario --set``).
-    str_release : int or None
-        Sample at which the graph's STR starts its ``beta`` schedule when that is not the
-        seam's (an ``adaptive`` run with a release, see the module docstring); ``None``: the
-        graph runs the seam's protocol exactly.
     """
 
     base: str
     overrides: dict[str, Any]
-    str_release: int | None = None
-
-    @property
-    def reference(self) -> str:
-        """What the graph is compared with: ``seam`` or ``seam, beta schedule from sample N``."""
-        if self.str_release is None:
-            return "seam"
-        return f"seam, beta schedule from sample {self.str_release}"
 
 
 # -- the mapping -------------------------------------------------------------------------------
@@ -326,16 +311,13 @@ def scenario_for(point: CampaignPoint, *, expect: str | None = None) -> SitlScen
     o.update(_str_overrides(point, mode))
     o["supervisor.adaptive_onset_speed_ratio"] = onset_ratio
     release = point.release_index
-    str_release = None
     if release is None:
         o["supervisor.stores_release_time"] = -1.0
     else:
         graph_release = release + _RELEASE_LAG
         o["supervisor.stores_release_time"] = round(graph_release * point.dt, 9)
-        if point.controller == "adaptive":  # the only controller that uses beta
-            str_release = graph_release
     base = "constant_speed" if point.plant == "reduced" else "full_order_constant"
-    return SitlScenario(base, o, str_release)
+    return SitlScenario(base, o)
 
 
 def check_scenario(plan: SitlScenario) -> str | None:
@@ -350,31 +332,12 @@ def check_scenario(plan: SitlScenario) -> str | None:
 
 
 # -- the reference: the seam's own loop --------------------------------------------------------
-def _seam_events(point: CampaignPoint, str_release: int | None) -> list[ScheduledEvent]:
-    """The seam's events; with ``str_release``, the STR's release moved to that sample."""
-    if str_release is None or point.release_index is None or point.controller != "adaptive":
-        return simulate._events(point, _switch(point))
-    from flutter_core.simulation import ScheduledEvent  # noqa: PLC0415
-
-    def signal_release(c: Any, _p: object) -> None:
-        c.start_stores_release()
-
-    carried = dataclasses.replace(point, release_time=None)  # the mode switch only
-    return [*simulate._events(carried, _switch(point)), ScheduledEvent(str_release, signal_release)]
-
-
 def _switch(point: CampaignPoint) -> int | None:
     return point.onset_index if point.controller in ("adaptive", "indirect") else None
 
 
-def reference_trajectory(
-    point: CampaignPoint, *, str_release: int | None = None
-) -> ClosedLoopResult:
-    """The seam's closed loop for ``point``, recorded (what :func:`simulate_points` runs).
-
-    ``str_release``: start the STR's ``beta`` schedule at this sample instead of the seam's
-    release sample (the graph's convention, see the module docstring).
-    """
+def reference_trajectory(point: CampaignPoint) -> ClosedLoopResult:
+    """The seam's closed loop for ``point``, recorded (what :func:`simulate_points` runs)."""
     from flutter_core.simulation import simulate_closed_loop  # noqa: PLC0415
 
     plant = simulate._plant(point)
@@ -385,7 +348,7 @@ def reference_trajectory(
         controller=controller,  # type: ignore[arg-type]
         steps=point.steps,
         condition_schedule=point.condition_at,
-        events=_seam_events(point, str_release),
+        events=simulate._events(point, _switch(point)),
         divergence_limit=point.divergence_limit,
     )
 
@@ -483,8 +446,6 @@ def compare(
     graph: ClosedLoopResult,
     reference: ClosedLoopResult,
     point: CampaignPoint,
-    *,
-    seam: ClosedLoopResult | None = None,
 ) -> dict[str, Any]:
     """Compare a graph run with its reference, sample by sample and by the campaign metrics.
 
@@ -500,15 +461,12 @@ def compare(
         (:func:`reference_trajectory`).
     point : CampaignPoint
         The run's point (windows of the metrics).
-    seam : ClosedLoopResult, optional
-        The seam's own loop when the reference is not it: ``seam_max_abs_dy`` measures the
-        documented difference.
 
     Returns
     -------
     dict
         The SITL row's comparison columns (:data:`SITL_SCHEMA`): ``graph_*``, ``reference_*``,
-        ``samples_compared``, ``max_abs_dy``, ``max_abs_du``, ``seam_max_abs_dy``, the
+        ``samples_compared``, ``max_abs_dy``, ``max_abs_du``, the
         divergence and switch samples of both, ``agree`` and ``disagreement`` (the reasons).
     """
     k_graph, k_ref = _divergence_index(graph), _divergence_index(reference)
@@ -536,16 +494,10 @@ def compare(
     ]
     row: dict[str, Any] = {f"graph_{m}": g[m] for m in METRICS}
     row.update({f"reference_{m}": r[m] for m in METRICS})
-    if seam is not None:
-        m_seam = min(k for k in (k_graph, _divergence_index(seam), point.steps) if k is not None)
-        seam_dy = _max_abs_difference(graph.y[:m_seam], seam.y[:m_seam])
-    else:
-        seam_dy = dy
     row.update(
         samples_compared=n,
         max_abs_dy=dy,
         max_abs_du=du,
-        seam_max_abs_dy=seam_dy,
         graph_divergence_sample=k_graph,
         reference_divergence_sample=k_ref,
         graph_switch_sample=s_graph,
@@ -612,9 +564,7 @@ def run_point(
     scenario = load_scenario(find_scenario(plan.base), overrides=plan.overrides)
     root = Path(output_root) / point.id
     root.mkdir(parents=True, exist_ok=True)
-    reference = reference_trajectory(point, str_release=plan.str_release)
-    seam = reference if plan.str_release is None else reference_trajectory(point)
-    seam_metrics = trajectory_metrics(seam, point)
+    reference = reference_trajectory(point)
     for attempt in range(1, attempts + 1):
         with acquire_domain(
             DEFAULT_DOMAINS if domains is None else domains,
@@ -639,7 +589,6 @@ def run_point(
             "controller": point.controller,
             "plant": point.plant,
             "seed": point.seed,
-            "reference": plan.reference,
             "domain_id": lease.domain_id,
             "host": socket.gethostname(),
             "worker_pid": os.getpid(),
@@ -649,7 +598,6 @@ def run_point(
             "run_dir": str(result.run_dir),
             "exit_status": result.exit_status,
             "verdict": result.verdict.describe(),
-            **{f"seam_{m}": seam_metrics[m] for m in METRICS},
             "error": _graph_error(result, point),
         }
         if row["error"] is None:
@@ -659,9 +607,7 @@ def run_point(
             row["error"] = _recording_error(data, point, k)
             if row["error"] is None:
                 graph = graph_trajectory(data, point, divergence_sample=k)
-                row.update(
-                    compare(graph, reference, point, seam=None if seam is reference else seam)
-                )
+                row.update(compare(graph, reference, point))
                 return row
         if attempt == attempts:
             return {**row, "agree": False, "disagreement": f"no usable graph run: {row['error']}"}
@@ -709,7 +655,6 @@ SITL_SCHEMA = pa.schema(
         ("plant", pa.string()),
         ("seed", pa.int64()),
         ("selected_as", pa.string()),
-        ("reference", pa.string()),
         ("domain_id", pa.int64()),
         ("host", pa.string()),
         ("worker_pid", pa.int64()),
@@ -722,7 +667,7 @@ SITL_SCHEMA = pa.schema(
         *(
             (f"{side}_{m}", pa.bool_() if m in _BOOL_METRICS else pa.float64())
             for m in METRICS
-            for side in ("graph", "reference", "seam")
+            for side in ("graph", "reference")
         ),
         ("samples_compared", pa.int64()),
         ("graph_divergence_sample", pa.int64()),
@@ -731,7 +676,6 @@ SITL_SCHEMA = pa.schema(
         ("reference_switch_sample", pa.int64()),
         ("max_abs_dy", pa.float64()),
         ("max_abs_du", pa.float64()),
-        ("seam_max_abs_dy", pa.float64()),
         ("deadline_misses", pa.int64()),
         ("agree", pa.bool_()),
         ("disagreement", pa.string()),
@@ -911,7 +855,7 @@ def summary(table: pa.Table) -> str:
             f"  {r['id']} {r['selected_as'] or '':<22} {state}: graph {outcome} (runner: "
             f"{r['verdict']}); max |dy| {_g(r['max_abs_dy'])} g, |du| {_g(r['max_abs_du'])} rad "
             f"over {r['samples_compared'] or 0} samples; rms y {_g(r['graph_rms_y'])} vs "
-            f"{_g(r['reference_rms_y'])} g; domain {r['domain_id']}; reference {r['reference']}"
+            f"{_g(r['reference_rms_y'])} g (seam); domain {r['domain_id']}"
             + ("" if r["agree"] else f"\n      {r['disagreement']}")
         )
     agree = sum(bool(r["agree"]) for r in table.to_pylist())

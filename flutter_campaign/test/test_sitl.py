@@ -20,7 +20,7 @@ from flutter_campaign import sitl
 from flutter_campaign.points import CampaignPoint
 from flutter_campaign.rows import to_table
 from flutter_campaign.simulate import _config, simulate_points
-from flutter_core.selftuner import StrConfig
+from flutter_core.selftuner import StrConfig, release_schedule_sample
 from flutter_core.str_parameters import config_from_parameters, default_parameters
 
 P = CampaignPoint
@@ -114,10 +114,11 @@ def test_the_scenario_carries_the_run() -> None:
     # Adaptive from sample 0: the STR starts adaptive, the supervisor never switches it.
     assert (o["str.mode"], o["supervisor.adaptive_onset_speed_ratio"]) == ("adaptive", 0.0)
     # The plant node switches the wing before the sample its event names: one sample later
-    # than the seam's release sample gives the seam's plant.
+    # than the seam's release sample gives the seam's plant, and the STR's beta schedule
+    # starts on that sample in the graph as in the seam (release_schedule_sample).
     assert point.release_index == 200
     assert o["supervisor.stores_release_time"] == 2.01
-    assert sitl.scenario_for(point).str_release == 201
+    assert release_schedule_sample(point.release_index) == 201
 
 
 def test_the_mode_protocol() -> None:
@@ -128,7 +129,6 @@ def test_the_mode_protocol() -> None:
     fixed = sitl.scenario_for(POINTS["release fixed"])
     assert fixed.overrides["str.mode"] == "fixed_gain"
     assert fixed.overrides["supervisor.adaptive_onset_speed_ratio"] == 0.0
-    assert fixed.str_release is None  # fixed gains do not use beta: the seam's protocol exactly
     full = sitl.scenario_for(POINTS["full order open loop"]).overrides
     assert (full["str.mode"], full["plant.plant_model"], full["plant.configuration"]) == (
         "open_loop",

@@ -127,9 +127,7 @@ def str_lanes(specs: Sequence[LaneSpec]) -> tuple[np.ndarray, ...]:
     p0 = np.array([_p0(c) for c in cfgs], dtype=float).reshape(n, 4, 4)
     p0 = 0.5 * (p0 + p0.transpose(0, 2, 1))  # RecursiveLeastSquares._matrix
     switch = np.array([_index(s.switch_index) for s in specs], dtype=np.int64)
-    signal = np.array(
-        [_index(s.release_index) if s.signal_release else -1 for s in specs], dtype=np.int64
-    )
+    signal = np.array([_index(s.release_signal_index) for s in specs], dtype=np.int64)
     limit = np.array(
         [math.inf if c.trace_limit is None else c.trace_limit for c in cfgs], dtype=float
     )

@@ -77,7 +77,7 @@ def run_lane_scalar(spec: LaneSpec) -> LaneTrace:
     ctrl = make_controller(spec)
     n = spec.steps
     switch = spec.switch_index
-    release = spec.release_index if spec.signal_release else None
+    release = spec.release_signal_index
     is_str = isinstance(ctrl, SelfTuningRegulator)
     nan = math.nan
     y = np.full(n, nan)

@@ -16,7 +16,8 @@ Events follow :func:`~flutter_core.simulation.run_scenario`:
   paper's cases 1 and 3). The switch sample is ``round(t / dt)``.
 * **stores release** at sample ``round(release_time / dt)``: the plant's coefficients change
   from that sample on (the output ``y_t`` of that sample is the old plant's), and, with
-  ``signal_release``, the STR's forgetting-factor schedule starts at the same sample.
+  ``signal_release``, the STR's forgetting-factor schedule starts one sample later, on the
+  released wing's first output (:func:`~flutter_core.selftuner.release_schedule_sample`).
 """
 
 from __future__ import annotations
@@ -29,7 +30,13 @@ from enum import Enum
 from .errors import ConfigurationError
 from .flight import FlightCondition, ParameterVariation, StoresConfiguration, ramp_speed_ratio
 from .models import DEFAULT_NOISE, ArmaxModel, NoiseIntensities
-from .selftuner import DEFAULT_LAMBDA_PRIME, DEFAULT_TRACE_LIMIT, P0Choice, StrConfig
+from .selftuner import (
+    DEFAULT_LAMBDA_PRIME,
+    DEFAULT_TRACE_LIMIT,
+    P0Choice,
+    StrConfig,
+    release_schedule_sample,
+)
 from .str_health import HealthLimits
 
 __all__ = [
@@ -372,6 +379,18 @@ class LaneSpec:
     def release_index(self) -> int | None:
         """Sample of the stores release (``None``: no release)."""
         return None if self.release_time is None else round(self.release_time / self.dt)
+
+    @property
+    def release_signal_index(self) -> int | None:
+        """Sample whose STR step starts the ``beta`` schedule (``None``: not signalled).
+
+        One sample after the release (:func:`~flutter_core.selftuner.release_schedule_sample`):
+        the step that answers the released wing's first output.
+        """
+        rel = self.release_index
+        if rel is None or not self.signal_release:
+            return None
+        return release_schedule_sample(rel)
 
     @property
     def design_model(self) -> ArmaxModel:

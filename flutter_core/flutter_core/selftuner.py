@@ -57,6 +57,7 @@ __all__ = [
     "StrState",
     "StrStep",
     "initial_covariance",
+    "release_schedule_sample",
     "self_tuned_theta",
     "str_state_fields",
 ]
@@ -68,6 +69,21 @@ DEFAULT_LAMBDA_PRIME = abs(NOMINAL_DESIGN_MODEL.b0)
 #: in the paper cases, so it never acts there; it scales with ``1/Xi`` if the noise changes.
 #: See ``docs/core-results.md``.
 DEFAULT_TRACE_LIMIT = 1.0e7
+
+
+def release_schedule_sample(release_sample: int) -> int:
+    """Sample whose step starts the ``beta`` schedule after a stores release at ``release_sample``.
+
+    A plant released at sample ``R`` (its condition switches there) still outputs ``y_R`` from
+    the carried wing's state: the step ``x_R -> x_{R+1}`` is the first on the released wing,
+    and ``y_{R+1}`` its first output. The schedule's ``p = 0`` update, the start of the
+    growing-memory least squares that ``beta_p = 1 - 1/(p+1)`` is, is the one whose target is
+    that first released output: the step answering ``y_{R+1}``. The node graph does the same
+    (the plant switches the wing before producing the sample the release event names, and the
+    STR starts the schedule on that sample; ``docs/sitl.md``), so the core, the batch lanes and
+    the graph share one convention.
+    """
+    return int(release_sample) + 1
 
 
 class ControllerMode(Enum):

@@ -28,7 +28,13 @@ from .flight import FlightCondition, ParameterVariation, StoresConfiguration, ra
 from .gmv import GmvDesign
 from .models import DEFAULT_NOISE, NoiseIntensities
 from .plant import ReducedOrderPlant
-from .selftuner import ControllerMode, SelfTuningRegulator, StrConfig, StrStep
+from .selftuner import (
+    ControllerMode,
+    SelfTuningRegulator,
+    StrConfig,
+    StrStep,
+    release_schedule_sample,
+)
 
 __all__ = [
     "ClosedLoopResult",
@@ -304,7 +310,8 @@ def run_scenario(
 
     ``OPEN_LOOP``: ``u = 0``; ``FIXED_GAIN``: the nominal GMV gains throughout;
     ``ADAPTIVE``: the paper's protocol (case 2 switches from fixed gain to adaptive at
-    ``V = Vf``; case 3 starts the ``beta`` schedule at the release).
+    ``V = Vf``; case 3 starts the ``beta`` schedule on the first released output,
+    :func:`~flutter_core.selftuner.release_schedule_sample`).
     """
     sc = scenario(case, duration=duration)
     cfg = StrConfig() if config is None else config
@@ -327,7 +334,8 @@ def run_scenario(
         def signal_release(c: SelfTuningRegulator, _p: ReducedOrderPlant) -> None:
             c.start_stores_release()
 
-        events.append(ScheduledEvent(round(sc.release_at / plant.dt), signal_release))
+        release = round(sc.release_at / plant.dt)
+        events.append(ScheduledEvent(release_schedule_sample(release), signal_release))
     controller = SelfTuningRegulator(cfg, mode=first)
     return simulate_closed_loop(
         plant=plant,

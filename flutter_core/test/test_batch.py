@@ -332,7 +332,7 @@ def test_protocol_events_happen_at_their_samples(batch_traces: tuple) -> None:
     rel = batch["case 3 release with beta schedule"].result
     i = round(10.0 / rel.dt)
     assert not rel.stores_released[i - 1] and rel.stores_released[i]
-    assert rel.beta[i - 1] == 0.985 and rel.beta[i] == 0.5
+    assert rel.beta[i] == 0.985 and rel.beta[i + 1] == 0.5  # on the first released output
     quiet = batch["release not signalled"].result
     assert quiet.stores_released[i] and np.all(quiet.beta == 0.985)
 

@@ -72,7 +72,9 @@ def test_protocol_events() -> None:
     rel = run_scenario(PaperCase.STORES_RELEASE, seed=0)
     i = round(10.0 / rel.dt)
     assert not rel.stores_released[i - 1] and rel.stores_released[i]
-    assert rel.beta[i - 1] == pytest.approx(0.985) and rel.beta[i] == pytest.approx(0.5)
+    # y_i is still the carried wing's output; the schedule starts on y_{i+1}, the first
+    # released one (release_schedule_sample), as in the node graph.
+    assert rel.beta[i] == pytest.approx(0.985) and rel.beta[i + 1] == pytest.approx(0.5)
     fixed = run_scenario(PaperCase.STORES_RELEASE, strategy=ControllerMode.FIXED_GAIN, seed=0)
     assert not fixed.adapting.any()
 
