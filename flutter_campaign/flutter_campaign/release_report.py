@@ -13,12 +13,15 @@ import math
 import platform
 from collections.abc import Sequence
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import pyarrow as pa
 import pyarrow.parquet as pq
 from matplotlib.figure import Figure
+
+if TYPE_CHECKING:
+    from matplotlib.axes import Axes
 
 from .release_study import AFTER_WINDOW, FIXED_GAIN, RELEASE_TIME, VARIANTS
 
@@ -67,14 +70,25 @@ def paired_ratio(
     return mean, mean - half, mean + half, int(ratios.size), float(np.mean(ratios < 1.0))
 
 
-def _mean(rows: Sequence[dict[str, Any]], variant: str, key: str) -> float:
+#: Fewest stable runs behind a median (fewer: not shown; near the divergence boundary the
+#: few survivors are no sample of the case).
+MIN_RUNS = 10
+
+
+def _median(rows: Sequence[dict[str, Any]], variant: str, key: str) -> float:
+    """Median of ``key`` over the stable runs (robust to runs growing towards the limit)."""
     vals = [r[key] for r in rows if r["variant"] == variant and not r["diverged"]]
-    return float(np.mean(vals)) if vals else math.nan
+    return float(np.median(vals)) if len(vals) >= MIN_RUNS else math.nan
 
 
 def _diverged(rows: Sequence[dict[str, Any]], variant: str) -> str:
     mine = [r for r in rows if r["variant"] == variant]
     return f"{sum(r['diverged'] for r in mine)}/{len(mine)}"
+
+
+def _diverged_share(rows: Sequence[dict[str, Any]], variant: str) -> float:
+    mine = [r["diverged"] for r in rows if r["variant"] == variant]
+    return float(np.mean(mine)) if mine else math.nan
 
 
 def _speeds(rows: Sequence[dict[str, Any]]) -> list[float]:
@@ -85,10 +99,15 @@ def _at(rows: Sequence[dict[str, Any]], speed: float) -> list[dict[str, Any]]:
     return [r for r in rows if r["speed_ratio"] == speed]
 
 
+def _speed_axis(ax: Axes, speeds: Sequence[float]) -> None:
+    ax.set_xticks(list(speeds), [f"{v:g}" for v in speeds])
+    ax.set_xlabel("V/Vf at the release")
+
+
 def cost_figure(rows: Sequence[dict[str, Any]]) -> Figure:
     """Mean J/Xi after the release versus the release speed, per group and variant."""
-    fig = Figure(figsize=(12.0, 6.6), dpi=DPI, layout="constrained")
-    axes = fig.subplots(2, len(GROUPS), squeeze=False)
+    fig = Figure(figsize=(12.0, 9.0), dpi=DPI, layout="constrained")
+    axes = fig.subplots(3, len(GROUPS), squeeze=False)
     for col, (title, plant, nominal) in enumerate(GROUPS):
         mine = _select(rows, plant, nominal)
         speeds = _speeds(mine)
@@ -100,18 +119,29 @@ def cost_figure(rows: Sequence[dict[str, Any]]) -> Figure:
         ):
             ax = axes[row][col]
             for variant in _ORDER:
-                means = [_mean(_at(mine, v), variant, key) for v in speeds]
+                means = [_median(_at(mine, v), variant, key) for v in speeds]
                 ax.plot(speeds, means, "o-", color=_COLOURS[variant], label=variant, ms=4)
             ax.axhline(1.0, color="k", lw=0.6, ls=":")
-            ax.set_yscale("log")
-            ax.set_xlabel("V/Vf at the release")
-            ax.set_ylabel(f"mean J/Ξ, {what}")
+            finite = [m for line in ax.get_lines() for m in line.get_ydata() if math.isfinite(m)]
+            if finite and max(finite) > 10 * min(finite):
+                ax.set_yscale("log")
+            _speed_axis(ax, speeds)
+            ax.set_ylabel(f"median J/Ξ, {what}")
             ax.set_title(title if row == 0 else "", fontsize=10)
             ax.grid(True, which="both", alpha=0.3)
+        ax = axes[2][col]
+        for variant in _ORDER:
+            share = [_diverged_share(_at(mine, v), variant) for v in speeds]
+            ax.plot(speeds, share, "o-", color=_COLOURS[variant], label=variant, ms=4)
+        ax.set_ylim(-0.03, 1.03)
+        _speed_axis(ax, speeds)
+        ax.set_ylabel("share of runs diverged (|y| > 10 g)")
+        ax.grid(True, alpha=0.3)
     axes[0][0].legend(fontsize=8)
     fig.suptitle(
         f"STR cost after a stores release at t = {RELEASE_TIME:g} s, with and without the β "
-        "schedule (Ξ of the released wing; stable runs)",
+        f"schedule (Ξ of the released wing; median of the stable runs, where at least "
+        f"{MIN_RUNS})",
         fontsize=11,
     )
     return fig
@@ -149,7 +179,7 @@ def ratio_figure(rows: Sequence[dict[str, Any]]) -> Figure:
         line = axes[1].plot(speeds, mean, "o-", ms=4, label=title)[0]
         axes[1].fill_between(speeds, low, high, color=line.get_color(), alpha=0.2)
     axes[1].axhline(1.0, color="k", lw=0.8)
-    axes[1].set_xlabel("V/Vf at the release")
+    axes[1].set_xlabel("V/Vf at the release (reduced: 0.85-1.3; full order: 0.9-0.92)")
     axes[1].set_ylabel(f"paper schedule / no schedule, first {AFTER_WINDOW:g} s")
     axes[1].set_title("paired mean with 95 % interval; below 1: the schedule pays", fontsize=10)
     axes[1].legend(fontsize=8)
@@ -182,7 +212,7 @@ def render_markdown(
         "case and seed runs each variant on the same noise (paired). J/Ξ is mean φ² over the "
         "window divided by Ξ of the released wing. Paired ratio: mean over runs of "
         "J(variant)/J(no schedule) with its 95 % interval, then the share of runs where the "
-        "variant is cheaper.",
+        f"variant is cheaper. Medians over the stable runs (— where fewer than {MIN_RUNS}).",
         "",
         "Variants: **no schedule** (release not signalled, β = 0.985 throughout); **paper "
         "schedule** (β_p = 1 − 1/(p+1) floored at 0.5, the default); **gentle schedule** "
@@ -195,7 +225,7 @@ def render_markdown(
         header = [
             "V/Vf",
             "severity",
-            *(f"J/Ξ 0–{AFTER_WINDOW:g} s, {v}" for v in _ORDER),
+            *(f"median J/Ξ 0–{AFTER_WINDOW:g} s, {v}" for v in _ORDER),
             "paper / none, 0–5 s (paired), cheaper",
             "gentle / none, 0–5 s",
             "paper / none, 5–20 s",
@@ -206,9 +236,9 @@ def render_markdown(
             at = _at(mine, v)
             sev = float(np.nanmean([r["severity"] for r in at]))
             cells = [
-                f"{v:.2f}",
+                f"{v:.3g}",
                 _fmt(sev, 3),
-                *(_fmt(_mean(at, variant, "cost_after")) for variant in _ORDER),
+                *(_fmt(_median(at, variant, "cost_after")) for variant in _ORDER),
                 _ratio_text(paired_ratio(at, "paper schedule", "no schedule")),
                 _ratio_text(paired_ratio(at, "gentle schedule", "no schedule")),
                 _ratio_text(paired_ratio(at, "paper schedule", "no schedule", "cost_late")),
