@@ -108,10 +108,12 @@ DEFAULT_SIMULATOR = "batch"
 #: Names of the simulators, as stored in a results manifest. Bump one when what its runs
 #: compute changes, so that no directory mixes rows (``batch/2``: the STR lanes gained the
 #: scalar STR's safeguards; ``batch/3``, ``scalar/2``: the beta schedule starts on the
-#: released wing's first output, :func:`flutter_core.selftuner.release_schedule_sample`).
+#: released wing's first output, :func:`flutter_core.selftuner.release_schedule_sample`;
+#: ``batch/4``, ``scalar/3``: the health monitor takes a zero variance in ``P`` for a
+#: component held fixed, so the paper's diagonal ``P0`` adapts).
 _SIMULATOR_IDS = {
-    "batch": "flutter_core.batch.simulate_batch/3",
-    "scalar": "flutter_core.simulation.simulate_closed_loop/2",
+    "batch": "flutter_core.batch.simulate_batch/4",
+    "scalar": "flutter_core.simulation.simulate_closed_loop/3",
 }
 #: The default simulator's name.
 SIMULATOR = _SIMULATOR_IDS[DEFAULT_SIMULATOR]

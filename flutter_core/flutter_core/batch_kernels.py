@@ -1002,8 +1002,8 @@ def _bounded(v: float, limit: float) -> bool:
 
 
 @njit(cache=True, inline="always")
-def _positive(v: float) -> bool:
-    return math.isfinite(v) and v > 0.0
+def _variance(v: float) -> bool:
+    return math.isfinite(v) and v >= 0.0
 
 
 @njit(cache=True, inline="always")
@@ -1030,7 +1030,7 @@ def health_reason(
     if not (_bounded(t0, lim) and _bounded(t1, lim) and _bounded(t2, lim) and _bounded(t3, lim)):
         return REASON_THETA
     d0, d1, d2, d3 = p_diagonal
-    if not (_positive(d0) and _positive(d1) and _positive(d2) and _positive(d3)):
+    if not (_variance(d0) and _variance(d1) and _variance(d2) and _variance(d3)):
         return REASON_COVARIANCE
     if not abs(error) <= error_limit:
         return REASON_PREDICTION_ERROR

@@ -24,7 +24,9 @@ estimates do not: the bound is therefore a plausibility bound (``pole_limit``), 
 what healthy adaptation shows, not the unit circle.
 
 **Checks, after every adaptive step** (``HealthLimits``): the RLS update succeeded; every
-``|theta_i| <= theta_limit``; ``P`` finite with a positive diagonal; the a-priori prediction
+``|theta_i| <= theta_limit``; ``P`` finite with a non-negative diagonal (a zero is a component
+held fixed, as the paper's diagonal ``P0`` holds ``g2/g0``; a negative one is no covariance);
+the a-priori prediction
 error ``|e| <= error_limit``; the implied pole radius ``<= pole_limit``.
 
 **The rule** (:class:`HealthMonitor`):
@@ -165,7 +167,7 @@ class HealthMonitor:
             return HealthReason.UPDATE_FAILED
         if not all(math.isfinite(v) and abs(v) <= lim.theta_limit for v in theta):
             return HealthReason.THETA
-        if not all(math.isfinite(v) and v > 0.0 for v in p_diagonal):
+        if not all(math.isfinite(v) and v >= 0.0 for v in p_diagonal):
             return HealthReason.COVARIANCE
         if not abs(prediction_error) <= lim.error_limit:
             return HealthReason.PREDICTION_ERROR

@@ -10,7 +10,15 @@ import pytest
 from flutter_core.flight import FlightCondition, StoresConfiguration, reduced_model_at
 from flutter_core.gmv import GmvDesign
 from flutter_core.models import DEFAULT_NOISE, innovation_model
-from flutter_core.selftuner import StrConfig, self_tuned_theta
+from flutter_core.selftuner import (
+    ControllerMode,
+    P0Choice,
+    SelfTuningRegulator,
+    StrConfig,
+    initial_covariance,
+    self_tuned_theta,
+)
+from flutter_core.simulation import PaperCase, run_scenario
 from flutter_core.str_health import HealthLimits, HealthMonitor, HealthReason, implied_pole_radius
 
 CONDITIONS = [
@@ -90,6 +98,9 @@ def test_without_a_confirmed_theta_the_fallback_is_the_design() -> None:
         ({"update_ok": False}, HealthReason.UPDATE_FAILED),
         ({"theta": (25.0, 0.0, 0.0, 0.0)}, HealthReason.THETA),
         ({"p_diagonal": (1.0, -1e-9, 1.0, 1.0)}, HealthReason.COVARIANCE),
+        ({"p_diagonal": (1.0, math.nan, 1.0, 1.0)}, HealthReason.COVARIANCE),
+        # A zero is a component held fixed (the paper's diagonal P0 holds g2/g0): healthy.
+        ({"p_diagonal": (1.0, 1.0, 1.0, 0.0)}, HealthReason.NONE),
         ({"prediction_error": 2.0}, HealthReason.PREDICTION_ERROR),
         ({"pole_radius": 7.0}, HealthReason.IMPLIED_POLES),
         ({}, HealthReason.NONE),
@@ -106,3 +117,16 @@ def test_each_check(kwargs: dict[str, object], reason: HealthReason) -> None:
     }
     args.update(kwargs)
     assert monitor.assess(**args) is reason  # type: ignore[arg-type]
+
+
+def test_the_papers_diagonal_p0_adapts_without_a_fallback() -> None:
+    # Its P0 has a zero for g2/g0: a monitor that took a zero variance for a broken P put
+    # the STR in fallback at its first step, and it never adapted (theta stayed theta~_0).
+    cfg = StrConfig(p0_choice=P0Choice.DIAGONAL)
+    assert initial_covariance(cfg)[3, 3] == 0.0
+    res = run_scenario(PaperCase.CONSTANT, config=cfg, seed=0, duration=10.0)
+    assert not res.diverged
+    assert np.max(np.abs(res.theta[-1] - res.theta[0])) > 1e-3
+    stepper = SelfTuningRegulator(cfg, mode=ControllerMode.ADAPTIVE)
+    steps = [stepper.step(float(y)) for y in res.y]
+    assert not any(s.fallback for s in steps)

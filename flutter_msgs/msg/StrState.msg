@@ -60,7 +60,7 @@ uint8 health
 uint8 REASON_NONE = 0
 uint8 REASON_UPDATE_FAILED = 1      # the RLS update overflowed or went non-finite
 uint8 REASON_THETA = 2              # |theta_i| beyond health_theta_limit
-uint8 REASON_COVARIANCE = 3         # P non-finite or with a non-positive diagonal
+uint8 REASON_COVARIANCE = 3         # P non-finite or with a negative diagonal
 uint8 REASON_PREDICTION_ERROR = 4   # |prediction error| beyond health_error_limit
 uint8 REASON_IMPLIED_POLES = 5      # implied closed-loop pole radius beyond health_pole_limit
 uint8 health_reason
