@@ -217,6 +217,34 @@ def count_routes(campaign: Path) -> None:
         print(f"  {n:6d}  {route}")
 
 
+def full_scale() -> int:
+    """One campaign of >= 1e5 runs of 60 s, ``campaign run --workers 2``, the whole command timed.
+
+    The draws are ten times ``large``'s (10 000 reduced, 840 full order: 100 160 runs); the
+    wall time includes the cluster's start-up and the last Parquet part, as a user waits.
+    """
+    print(f"# bench_campaign --full-scale: {platform.processor() or platform.machine()}, "
+          f"{os.cpu_count()} cores; load average before: {os.getloadavg()[0]:.2f}")  # fmt: skip
+    scratch = Path(tempfile.mkdtemp(prefix="bench-campaign-"))
+    try:
+        campaign, runs = write_campaign(scratch, "full-scale", 10_000, 840)
+        print(f"campaign: {runs} runs of {DURATION:g} s")
+        t0 = time.perf_counter()
+        m = campaign_run(campaign, workers=2, simulator="batch", scratch=scratch)
+        whole = time.perf_counter() - t0
+        print(
+            f"{m.runs} runs, {m.samples:.4g} samples: {whole / 60:.2f} min for the whole command "
+            f"({m.wall / 60:.2f} min of runs, {m.runs_per_s:.0f} runs/s, "
+            f"{m.samples_per_s:.3g} samples/s); CPU {m.cpu / 60:.1f} min "
+            f"({1e3 * m.cpu / m.runs:.2f} ms per run); target 15 min: "
+            f"{'met' if whole <= 15 * 60 else 'not met'}"
+        )
+    finally:
+        shutil.rmtree(scratch, ignore_errors=True)
+    print(f"load average after: {os.getloadavg()[0]:.2f}")
+    return 0
+
+
 def main(argv: list[str] | None = None) -> int:
     """Measure; print the figures (exit code 0 whatever they are)."""
     parser = argparse.ArgumentParser(description=__doc__.split("\n", 1)[0])
@@ -226,7 +254,14 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--scalar-large", action="store_true", help="scalar seam on large too")
     parser.add_argument("--routes", action="store_true", help="count the batch seam's routes")
     parser.add_argument("--quick", action="store_true", help="1 repeat, 1/4 of the draws")
+    parser.add_argument(
+        "--full-scale",
+        action="store_true",
+        help="instead: one 1e5-run campaign of 60 s runs on 2 workers, timed end to end",
+    )
     args = parser.parse_args(argv)
+    if args.full_scale:
+        return full_scale()
     if args.quick:
         args.repeats, args.samples, args.full_samples = 1, args.samples // 4, args.full_samples // 4
     print(f"# bench_campaign: {platform.processor() or platform.machine()}, {os.cpu_count()} cores")
