@@ -233,6 +233,30 @@ def node_parameters(
     return parameters
 
 
+#: The node ``--live`` adds to a run: the Foxglove WebSocket bridge (flutter_foxglove_bridge).
+LIVE_NODE = 'bridge'
+#: Stopped after the graph, with the recorder, so they keep what the graph sent last.
+_STOPPED_LAST = (LIVE_NODE, 'recorder')
+
+
+def live_node(address: str) -> NodeSpec:
+    """The bridge's node spec for ``--live [HOST:]PORT``."""
+    host, _, port = address.rpartition(':')
+    try:
+        port_number = int(port)
+    except ValueError:
+        raise ScenarioError(f'--live {address!r}: expected [HOST:]PORT') from None
+    parameters: dict[str, Any] = {'port': port_number}
+    if host:
+        parameters['host'] = host
+    return NodeSpec(
+        name=LIVE_NODE,
+        package='flutter_foxglove_bridge',
+        executable='foxglove_bridge',
+        parameters=parameters,
+    )
+
+
 def node_environment(scenario: Scenario, spec: NodeSpec, env: dict[str, str]) -> dict[str, str]:
     """The environment of one node's process: ``env`` plus its real-time priority, if any.
 
@@ -317,11 +341,13 @@ def run_scenario(
     echo: bool = True,
     on_started: Callable[[dict[str, NodeProcess]], None] | None = None,
     extra_readers: Mapping[str, int] | None = None,
+    live: NodeSpec | None = None,
 ) -> RunResult:
     """Run a scenario to the end; return what happened.
 
     ``extra_readers`` counts readers outside the graph per topic (a test observer) that the
-    run must reach from its first sample.
+    run must reach from its first sample. ``live`` (:func:`live_node`) adds the Foxglove
+    bridge to the run.
     """
     stamp = dt.datetime.now(tz=dt.UTC).strftime('%Y%m%dT%H%M%S')
     run_dir = output_root / f'{scenario.name}-{stamp}-{os.getpid()}'
@@ -332,6 +358,7 @@ def run_scenario(
     env = dict(os.environ if env is None else env)
     env.setdefault('PYTHONUNBUFFERED', '1')
     specs = [s for s in scenario.nodes if record or s.name != 'recorder']
+    specs += [live] if live is not None else []
     # Recorder first so it sees everything; the plant last, it waits for its subscribers.
     specs.sort(key=lambda s: (s.name != 'recorder', s.name == 'plant'))
     wall_timeout = wall_timeout or max(120.0, 10.0 * scenario.duration)
@@ -385,11 +412,11 @@ def run_scenario(
         # The graph's nodes get SIGINT together (they do not depend on each other to stop),
         # then the recorder, so that it keeps everything they sent.
         order = [n for n in SHUTDOWN_ORDER if n in nodes]
-        order += [n for n in nodes if n not in order and n not in ('recorder', 'plant')]
-        order += [n for n in ('plant', 'recorder') if n in nodes]
+        order += [n for n in nodes if n not in order and n not in ('plant', *_STOPPED_LAST)]
+        order += [n for n in ('plant', *_STOPPED_LAST) if n in nodes]
         signalled = set()
         for name in order:
-            if name != 'recorder' and nodes[name].process.poll() is None:
+            if name not in _STOPPED_LAST and nodes[name].process.poll() is None:
                 nodes[name].process.send_signal(signal.SIGINT)
                 signalled.add(name)
         for name in order:
@@ -454,6 +481,15 @@ def main(argv: list[str] | None = None) -> int:
     )
     parser.add_argument('--no-record', action='store_true', help='do not run the recorder')
     parser.add_argument(
+        '--live', action='store_true', help='serve the run to Foxglove (flutter_foxglove_bridge)'
+    )
+    parser.add_argument(
+        '--live-address',
+        default='127.0.0.1:8765',
+        metavar='[HOST:]PORT',
+        help='where --live serves (default 127.0.0.1:8765)',
+    )
+    parser.add_argument(
         '--check',
         action='store_true',
         help='validate the scenario and the overrides, print the scenario as it would run, '
@@ -472,7 +508,13 @@ def main(argv: list[str] | None = None) -> int:
         if args.check:
             print(scenario.text, end='')
             return 0
-        result = run_scenario(scenario, output_root=args.output, record=not args.no_record)
+        live = live_node(args.live_address) if args.live else None
+        if live is not None:
+            host = live.parameters.get('host', '127.0.0.1')
+            print(f'[runner] live: open ws://{host}:{live.parameters["port"]} in Foxglove')
+        result = run_scenario(
+            scenario, output_root=args.output, record=not args.no_record, live=live
+        )
     except ScenarioError as error:
         print(f'run_scenario: {error}', file=sys.stderr)
         return EXIT_BAD_SCENARIO
