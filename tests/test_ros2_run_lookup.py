@@ -41,6 +41,7 @@ def test_every_node_package_declares_executables() -> None:
         'flutter_supervisor',
         'flutter_recorder',
         'flutter_bringup',
+        'flutter_foxglove_bridge',
     } <= packages
 
 
