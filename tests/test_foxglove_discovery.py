@@ -9,70 +9,24 @@ lease ends), the topic must be unadvertised while the other channel keeps flowin
 
 from __future__ import annotations
 
-import contextlib
-import json
-import queue
-import shutil
 import signal
 import socket
 import subprocess
 import sys
-import threading
 import time
 from pathlib import Path
-from typing import IO, Any
+from typing import Any
 
 import pytest
+from foxglove_watch import free_port, start_watch
 
 from flutter_bringup.runner import executable_path
 
 TESTS = Path(__file__).resolve().parent
-WATCH = TESTS / 'foxglove_client' / 'watch.mjs'
 STEADY = '/discovery_test/steady'
 LATE = '/discovery_test/late'
 # A killed participant leaves the DDS graph when its lease ends (Fast DDS default: 20 s).
 _GONE_TIMEOUT_S = 40.0
-
-
-def _free_port() -> int:
-    with socket.socket() as probe:
-        probe.bind(('127.0.0.1', 0))
-        return int(probe.getsockname()[1])
-
-
-class Watcher:
-    """The node client's event lines, read on a thread."""
-
-    def __init__(self, process: subprocess.Popen[str]) -> None:
-        self.process = process
-        self._events: queue.Queue[dict[str, Any]] = queue.Queue()
-        self.seen: list[dict[str, Any]] = []
-        assert process.stdout is not None
-        threading.Thread(target=self._read, args=(process.stdout,), daemon=True).start()
-
-    def _read(self, stream: IO[str]) -> None:
-        for line in stream:
-            self._events.put(json.loads(line))
-
-    def wait_for(self, what: str, timeout_s: float, **fields: object) -> dict[str, Any]:
-        """The first event ``what`` with these fields (earlier ones count too)."""
-        deadline = time.monotonic() + timeout_s
-        while True:
-            for event in self.seen:
-                if event['event'] == what and all(event.get(k) == v for k, v in fields.items()):
-                    return event
-            left = deadline - time.monotonic()
-            if left <= 0:
-                pytest.fail(f'no {what} {fields} within {timeout_s:g} s; last: {self.seen[-5:]}')
-            with contextlib.suppress(queue.Empty):
-                self.seen.append(self._events.get(timeout=min(left, 0.5)))
-
-    def count(self, topic: str) -> int:
-        """Messages of ``topic`` received so far (as far as read)."""
-        while not self._events.empty():
-            self.seen.append(self._events.get())
-        counts = [e['count'] for e in self.seen if e['event'] == 'message' and e['topic'] == topic]
-        return max(counts, default=0)
 
 
 def _talker(topic: str, env: dict[str, str]) -> subprocess.Popen[bytes]:
@@ -94,9 +48,7 @@ def _wait_for_port(port: int, bridge: subprocess.Popen[bytes], timeout_s: float)
 def test_late_topic_is_advertised_and_a_killed_publishers_topic_is_unadvertised(
     ros_env: dict[str, str],
 ) -> None:
-    node = shutil.which('node')
-    assert node is not None, 'node is not installed'
-    port = _free_port()
+    port = free_port()
     processes: list[subprocess.Popen[Any]] = []
     try:
         bridge = subprocess.Popen(
@@ -113,14 +65,9 @@ def test_late_topic_is_advertised_and_a_killed_publishers_topic_is_unadvertised(
         processes.append(bridge)
         processes.append(_talker(STEADY, ros_env))
         _wait_for_port(port, bridge, 30.0)
-        client = subprocess.Popen(
-            [node, str(WATCH), f'ws://127.0.0.1:{port}'],
-            cwd=WATCH.parent,
-            stdout=subprocess.PIPE,
-            text=True,
-        )
+        watcher = start_watch(port)
+        client = watcher.process
         processes.append(client)
-        watcher = Watcher(client)
         watcher.wait_for('open', 15.0)
         watcher.wait_for('message', 30.0, topic=STEADY)
         assert not [e for e in watcher.seen if e.get('topic') == LATE]
