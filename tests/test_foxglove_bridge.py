@@ -28,30 +28,14 @@ from mcap.reader import make_reader
 from ros_isolation import isolated_env, next_domain_id
 from rosbags.highlevel import AnyReader
 
-from flutter_bringup.runner import live_node, run_scenario
+from flutter_bringup.runner import live_node, run_scenario, viewer_readers
 from flutter_bringup.scenario import find_scenario, load_scenario
-from flutter_node_common.graph import (
-    AILERON_COMMAND,
-    MODAL_SENSOR,
-    PLANT_STATUS,
-    STR_STATE,
-    SUPERVISOR_EVENTS,
-    SUPERVISOR_STATUS,
-)
 from flutter_recorder.typestore import build_typestore
 
 CLIENT_DIR = Path(__file__).resolve().parent / 'foxglove_client'
 DURATION_S = 4.0
 GOOD_BETA = 0.99  # as client.mjs sets them
 BAD_BETA = 2.0
-_GATED = (
-    MODAL_SENSOR,
-    AILERON_COMMAND,
-    STR_STATE,
-    PLANT_STATUS,
-    SUPERVISOR_STATUS,
-    SUPERVISOR_EVENTS,
-)
 
 
 class LiveRun(NamedTuple):
@@ -105,7 +89,7 @@ def live_run(tmp_path_factory: pytest.TempPathFactory) -> LiveRun:
         env=env,
         live=live_node(f'127.0.0.1:{port}'),
         on_started=lambda nodes: clients.append(start_client(port, out, '--act')),
-        extra_readers={spec.name: 1 for spec in _GATED},
+        extra_readers=viewer_readers(),  # as --live-wait-for-viewer
     )
     try:
         clients[0].wait(timeout=30)

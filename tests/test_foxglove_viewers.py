@@ -32,16 +32,8 @@ import yaml
 from foxglove_watch import Watcher, free_port, start_watch
 from ros_isolation import isolated_env, next_domain_id
 
-from flutter_bringup.runner import NodeProcess, live_node, run_scenario
+from flutter_bringup.runner import NodeProcess, live_node, run_scenario, viewer_readers
 from flutter_bringup.scenario import find_scenario, load_scenario
-from flutter_node_common.graph import (
-    AILERON_COMMAND,
-    MODAL_SENSOR,
-    PLANT_STATUS,
-    STR_STATE,
-    SUPERVISOR_EVENTS,
-    SUPERVISOR_STATUS,
-)
 
 CLIENT = Path(__file__).resolve().parent / 'foxglove_client' / 'client.mjs'
 DURATION_S = 10.0
@@ -53,14 +45,6 @@ FROZEN_S = 3.0  # then the bridge is stopped (SIGSTOP) this long: past the loop'
 #: The loop with the viewers may take this much longer than without (a 2-core machine shared
 #: with other work: the clients and the bridge's forwarding take CPU from the graph).
 SLOWER_AT_MOST = 1.6
-_GATED = (
-    MODAL_SENSOR,
-    AILERON_COMMAND,
-    STR_STATE,
-    PLANT_STATUS,
-    SUPERVISOR_STATUS,
-    SUPERVISOR_EVENTS,
-)
 
 
 class Run(NamedTuple):
@@ -165,7 +149,7 @@ def _run(work: Path, *, viewers: bool) -> tuple[Run, Viewers | None]:
             live=live,
             on_started=lambda nodes: started(nodes, watchers, plant_exit),
             # The run starts once the clients' subscriptions reached the bridge.
-            extra_readers={spec.name: 1 for spec in _GATED} if viewers else None,
+            extra_readers=viewer_readers() if viewers else None,
         )
     finally:
         if watchers is not None:

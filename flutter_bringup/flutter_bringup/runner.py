@@ -41,7 +41,7 @@ from flutter_bringup.scenario import (
     find_scenario,
     load_scenario,
 )
-from flutter_bringup.wiring import expected_readers
+from flutter_bringup.wiring import GATED_WRITERS, expected_readers
 from flutter_core.str_parameters import PUBLISHED_SAMPLE_RATE
 from flutter_node_common.graph import MODAL_SENSOR
 from flutter_node_common.readers import EXPECTED_READERS, format_expected_readers
@@ -63,6 +63,7 @@ __all__ = [
     'main',
     'run_scenario',
     'run_verdict',
+    'viewer_readers',
 ]
 
 SHUTDOWN_ORDER = ('supervisor', 'str')  # then any other node, then the recorder
@@ -255,6 +256,18 @@ def live_node(address: str) -> NodeSpec:
         executable='foxglove_bridge',
         parameters=parameters,
     )
+
+
+def viewer_readers() -> dict[str, int]:
+    """``extra_readers`` that make a live run wait for a viewer before its first sample.
+
+    The bridge subscribes to a topic only while a client does, so the gated writers
+    (``flutter_node_common.readers``) find its reader once a viewer is subscribed to every
+    per-sample channel. They wait as long as their start-up timeouts (30 s: the plant's
+    ``startup_timeout``, the other nodes' reader gate), then start without it.
+    """
+    topics = {MODAL_SENSOR.name, *(t for ts in GATED_WRITERS.values() for t in ts)}
+    return dict.fromkeys(sorted(topics), 1)
 
 
 def node_environment(scenario: Scenario, spec: NodeSpec, env: dict[str, str]) -> dict[str, str]:
@@ -490,6 +503,12 @@ def main(argv: list[str] | None = None) -> int:
         help='where --live serves (default 127.0.0.1:8765)',
     )
     parser.add_argument(
+        '--live-wait-for-viewer',
+        action='store_true',
+        help='with --live: start the flight only once a viewer is subscribed to every '
+        'channel (at most 30 s, the nodes\' start-up timeout)',
+    )
+    parser.add_argument(
         '--check',
         action='store_true',
         help='validate the scenario and the overrides, print the scenario as it would run, '
@@ -512,8 +531,15 @@ def main(argv: list[str] | None = None) -> int:
         if live is not None:
             host = live.parameters.get('host', '127.0.0.1')
             print(f'[runner] live: open ws://{host}:{live.parameters["port"]} in Foxglove')
+        wait = live is not None and args.live_wait_for_viewer
+        if wait:
+            print('[runner] live: the flight starts once a viewer is subscribed', flush=True)
         result = run_scenario(
-            scenario, output_root=args.output, record=not args.no_record, live=live
+            scenario,
+            output_root=args.output,
+            record=not args.no_record,
+            live=live,
+            extra_readers=viewer_readers() if wait else None,
         )
     except ScenarioError as error:
         print(f'run_scenario: {error}', file=sys.stderr)

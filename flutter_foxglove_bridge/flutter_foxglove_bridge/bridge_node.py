@@ -11,6 +11,11 @@ The control path never waits for a viewer: the per-sample topics are read best-e
 (:mod:`flutter_foxglove_bridge.topics`), and a message is handed to the server's own
 per-client queue, which drops a slow client's oldest data, never blocks the callback.
 
+A client sees what is published while it is subscribed (and the latched state topics' last
+values): in a lockstep run, which goes as fast as the graph computes, a viewer that connects
+late misses the samples before. ``run_scenario --live --live-wait-for-viewer`` makes the
+flight wait (up to 30 s) for a viewer subscribed to every channel.
+
 Parameters:
     host (string): address to listen on. Default 127.0.0.1.
     port (int): TCP port; 0 = any free port (logged). Default 8765.
