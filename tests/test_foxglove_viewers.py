@@ -185,7 +185,7 @@ def test_a_stalled_and_a_vanishing_viewer_cost_no_sample_and_no_time(tmp_path: P
     for run in (reference, watched):
         assert run.samples == SAMPLES
         assert run.in_bag[SENSOR_TOPIC] == run.samples, 'sensor samples lost in the bag'
-        assert run.commands == run.samples, 'samples the STR did not answer in time'
+        assert run.commands == run.samples, f'{run.commands} of {run.samples} samples answered'
         assert run.in_bag[COMMAND_TOPIC] == run.commands, 'commands lost in the bag'
     assert watched.misses == reference.misses
     assert watched.loop_s <= SLOWER_AT_MOST * reference.loop_s, (
