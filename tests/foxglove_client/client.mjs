@@ -7,7 +7,8 @@
 // It subscribes to every channel advertised, decodes every message and, at the end (the
 // server closes the connection), writes what it received to OUT.json. With --act, once the
 // graph runs, it calls every service advertised and sets /flutter/str.beta to a good and then
-// to a bad value. With --stall it subscribes, then stops reading the socket.
+// to a bad value. With --stall it subscribes, then stops reading the socket and stays
+// connected until it is killed.
 import fs from "node:fs";
 import wsProtocol from "@foxglove/ws-protocol";
 import rosmsg from "@foxglove/rosmsg";
@@ -30,6 +31,15 @@ const out = { messages: {}, advertised: [], unadvertised: [], services: {}, para
 const readers = new Map();
 const services = new Map();
 let acted = false;
+let stalling = false;
+
+// ws.pause(), not its socket's: ws resumes the socket whenever its parser drains. A socket
+// that is not read keeps no event loop alive, so node would exit (code 0, a few seconds on)
+// and the connection with it: the timer keeps the client there, not reading.
+function stopReading() {
+  ws.pause();
+  setInterval(() => {}, 60_000);
+}
 
 function plain(value) {
   if (typeof value === "bigint") return Number(value);
@@ -58,7 +68,10 @@ client.on("advertise", (channels) => {
     out.messages[channel.topic] ??= [];
     client.subscribe(channel.id);
   }
-  if (stall) setTimeout(() => ws._socket.pause(), 200);
+  if (stall && !stalling) {
+    stalling = true;
+    setTimeout(stopReading, 200);
+  }
 });
 client.on("unadvertise", (ids) => {
   for (const id of ids) out.unadvertised.push(readers.get(id)?.topic ?? id);
