@@ -7,6 +7,7 @@ find_package(builtin_interfaces REQUIRED)
 find_package(std_msgs REQUIRED)
 
 rosidl_generate_interfaces(${PROJECT_NAME}
+  "msg/Authentication.msg"
   "msg/ModalSensorSample.msg"
   "msg/AileronCommand.msg"
   "msg/StrState.msg"

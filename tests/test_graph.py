@@ -268,7 +268,8 @@ def test_bad_parameter_is_rejected_and_node_keeps_running(
         env=ros_env,
         output_root=tmp_path,
         on_started=change,
-        overrides={'duration': 8.0, 'lockstep': False},
+        # Unsecured: a secured run refuses every run-time parameter change (docs/security.md).
+        overrides={'duration': 8.0, 'lockstep': False, 'security': 'unsecured'},
     )
     assert run.result.ok, run.result.failures
     assert count_at_change, 'parameter changes did not complete'

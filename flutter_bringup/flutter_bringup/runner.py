@@ -21,6 +21,7 @@ import argparse
 import dataclasses
 import datetime as dt
 import os
+import shutil
 import signal
 import subprocess
 import sys
@@ -43,7 +44,9 @@ from flutter_bringup.scenario import (
 )
 from flutter_bringup.wiring import expected_readers
 from flutter_core.str_parameters import PUBLISHED_SAMPLE_RATE
+from flutter_node_common.authentication import IDENTITIES, KeystoreError, load_keys, write_keystore
 from flutter_node_common.graph import MODAL_SENSOR
+from flutter_node_common.message_auth import KEYSTORE_PARAMETER
 from flutter_node_common.readers import EXPECTED_READERS, format_expected_readers
 from flutter_node_common.runtime import EXIT_DIVERGED
 from flutter_node_common.scheduling import REALTIME_PRIORITY_ENV
@@ -65,6 +68,9 @@ __all__ = [
     'run_verdict',
 ]
 
+#: The nodes of a secured run that sign or check control messages (the recorder records the
+#: wire as it is, refused messages included).
+SECURED_NODES = ('plant', 'str', 'supervisor')
 SHUTDOWN_ORDER = ('supervisor', 'str')  # then any other node, then the recorder
 STOP_TIMEOUT_S = 15.0
 EXIT_NODE_FAILED = 1
@@ -189,6 +195,7 @@ def node_parameters(
     *,
     started: set[str],
     extra_readers: Mapping[str, int] | None = None,
+    keystore: Path | None = None,
 ) -> dict[str, Any]:
     """The node's parameters with the run-wide settings filled in.
 
@@ -210,6 +217,13 @@ def node_parameters(
         plant = next((n for n in scenario.nodes if n.name == 'plant'), None)
         rate = plant.parameters.get('sample_rate') if plant is not None else None
         parameters['sample_rate'] = float(PUBLISHED_SAMPLE_RATE if rate is None else rate)
+    if spec.name == 'plant':
+        # The plant clamps to the STR's limit: one actuator, one limit.
+        controller = scenario.node('str')
+        if controller is not None and 'actuator_limit' in controller.parameters:
+            parameters.setdefault('actuator_limit', controller.parameters['actuator_limit'])
+    if keystore is not None and spec.name in SECURED_NODES:
+        parameters[KEYSTORE_PARAMETER] = str(keystore)
     if readers:
         parameters.setdefault(EXPECTED_READERS, format_expected_readers(readers))
     if spec.name == 'recorder' and bag_path is not None:
@@ -255,11 +269,12 @@ def _start(
     env: dict[str, str],
     started: set[str],
     extra_readers: Mapping[str, int] | None,
+    keystore: Path | None,
 ) -> NodeProcess:
     params_file = run_dir / 'params' / f'{spec.name}.yaml'
     params_file.parent.mkdir(parents=True, exist_ok=True)
     parameters = node_parameters(
-        scenario, spec, bag_path, started=started, extra_readers=extra_readers
+        scenario, spec, bag_path, started=started, extra_readers=extra_readers, keystore=keystore
     )
     params = {'/**': {'ros__parameters': parameters}}
     params_file.write_text(yaml.safe_dump(params, sort_keys=False))
@@ -317,12 +332,22 @@ def run_scenario(
     echo: bool = True,
     on_started: Callable[[dict[str, NodeProcess]], None] | None = None,
     extra_readers: Mapping[str, int] | None = None,
+    keystore: Path | None = None,
 ) -> RunResult:
     """Run a scenario to the end; return what happened.
 
     ``extra_readers`` counts readers outside the graph per topic (a test observer) that the
-    run must reach from its first sample.
+    run must reach from its first sample. A secured scenario (the default) runs with the
+    keys of ``keystore``, checked first, or else with fresh keys made for the run (in the run
+    folder, owner-only, deleted when it ends).
+
+    Raises
+    ------
+    ScenarioError
+        A secured run whose keystore is missing, incomplete or readable by others.
     """
+    if scenario.security == 'secured' and keystore is not None:
+        check_keystore(keystore)
     stamp = dt.datetime.now(tz=dt.UTC).strftime('%Y%m%dT%H%M%S')
     run_dir = output_root / f'{scenario.name}-{stamp}-{os.getpid()}'
     run_dir.mkdir(parents=True)
@@ -331,6 +356,12 @@ def run_scenario(
     bag_path = run_dir / 'bag' if record and scenario.node('recorder') is not None else None
     env = dict(os.environ if env is None else env)
     env.setdefault('PYTHONUNBUFFERED', '1')
+    own_keys = scenario.security == 'secured' and keystore is None
+    if own_keys:
+        keystore = run_dir / 'keys'
+        write_keystore(keystore)
+    elif scenario.security != 'secured':
+        keystore = None
     specs = [s for s in scenario.nodes if record or s.name != 'recorder']
     # Recorder first so it sees everything; the plant last, it waits for its subscribers.
     specs.sort(key=lambda s: (s.name != 'recorder', s.name == 'plant'))
@@ -348,6 +379,7 @@ def run_scenario(
                 env=env,
                 started={s.name for s in specs},
                 extra_readers=extra_readers,
+                keystore=keystore,
             )
             if echo:
                 print(
@@ -394,6 +426,8 @@ def run_scenario(
                 signalled.add(name)
         for name in order:
             exit_codes[name] = _stop(nodes[name], failures, signalled=name in signalled)
+        if own_keys and keystore is not None:
+            shutil.rmtree(keystore, ignore_errors=True)  # a run's keys die with the run
     result = RunResult(
         run_dir=run_dir,
         bag_path=bag_path,
@@ -419,6 +453,14 @@ def run_scenario(
             flush=True,
         )
     return result
+
+
+def check_keystore(keystore: Path) -> None:
+    """Refuse a keystore with a missing, malformed or not owner-only key (ScenarioError)."""
+    try:
+        load_keys(keystore, IDENTITIES)
+    except KeystoreError as error:
+        raise ScenarioError(f'secured run refused: {error}') from error
 
 
 def _raise_keyboard_interrupt(signum: int, frame: object) -> None:
@@ -454,6 +496,17 @@ def main(argv: list[str] | None = None) -> int:
     )
     parser.add_argument('--no-record', action='store_true', help='do not run the recorder')
     parser.add_argument(
+        '--unsecured',
+        action='store_true',
+        help='run without authentication of the control path (default: secured, docs/security.md)',
+    )
+    parser.add_argument(
+        '--keystore',
+        type=Path,
+        help='secured run: use the keys of this folder (owner-only, one <identity>.key each) '
+        'instead of fresh per-run keys',
+    )
+    parser.add_argument(
         '--check',
         action='store_true',
         help='validate the scenario and the overrides, print the scenario as it would run, '
@@ -467,12 +520,16 @@ def main(argv: list[str] | None = None) -> int:
         overrides['duration'] = args.duration
     if args.seed is not None:
         overrides['seed'] = args.seed
+    if args.unsecured:
+        overrides['security'] = 'unsecured'
     try:
         scenario = load_scenario(find_scenario(args.scenario), overrides=overrides)
         if args.check:
             print(scenario.text, end='')
             return 0
-        result = run_scenario(scenario, output_root=args.output, record=not args.no_record)
+        result = run_scenario(
+            scenario, output_root=args.output, record=not args.no_record, keystore=args.keystore
+        )
     except ScenarioError as error:
         print(f'run_scenario: {error}', file=sys.stderr)
         return EXIT_BAD_SCENARIO

@@ -20,6 +20,7 @@ import yaml
 from ament_index_python.packages import PackageNotFoundError, get_package_share_directory
 
 from flutter_bringup.declared import ParameterCheckError, check_parameters
+from flutter_node_common.message_auth import KEYSTORE_PARAMETER
 from flutter_node_common.readers import EXPECTED_READERS
 
 __all__ = [
@@ -34,6 +35,8 @@ __all__ = [
 
 #: What a scenario's ``expect`` may say about the run's outcome (the first is the default).
 EXPECTATIONS = ('stable', 'diverged')
+#: The run setting ``security``: the first is the default.
+SECURITY_MODES = ('secured', 'unsecured')
 _DEFAULTS: dict[str, Any] = {
     'name': None,  # the file name without .yaml
     'description': '',
@@ -42,6 +45,9 @@ _DEFAULTS: dict[str, Any] = {
     'seed': 0,
     'namespace': '/flutter',
     'expect': EXPECTATIONS[0],
+    # secured: the runner makes a per-run keystore and the control path is authenticated
+    # (docs/security.md); unsecured: the open graph, as a node started by hand.
+    'security': SECURITY_MODES[0],
 }
 _TOP_LEVEL = (*_DEFAULTS, 'nodes')
 _NODE_KEYS = ('package', 'executable', 'realtime_priority', 'parameters')
@@ -56,6 +62,7 @@ RUNNER_SET: dict[tuple[str, str], str] = {
     (_ANY_NODE, EXPECTED_READERS): 'the graph table (flutter_bringup.wiring)',
     ('recorder', 'bag_path'): 'the run folder (<run>/bag)',
     ('str', 'sample_rate'): 'plant.sample_rate (the STR runs at the plant\'s rate)',
+    (_ANY_NODE, KEYSTORE_PARAMETER): 'the run setting "security" (--unsecured, --keystore)',
 }
 
 
@@ -91,6 +98,8 @@ class Scenario:
     text: str
     #: The outcome the scenario is for: ``stable``, or ``diverged`` (the open loop).
     expect: str = EXPECTATIONS[0]
+    #: ``secured`` (authenticated control path, the default) or ``unsecured``.
+    security: str = SECURITY_MODES[0]
 
     def node(self, name: str) -> NodeSpec | None:
         """The node called ``name``, if the scenario has it."""
@@ -175,6 +184,11 @@ def _run_settings(path: Path, raw: dict[str, Any]) -> dict[str, Any]:
         raise ScenarioError(f'{path}: lockstep must be true or false, got {settings["lockstep"]!r}')
     if not settings['namespace'].startswith('/'):
         raise ScenarioError(f'{path}: namespace must start with "/", got {settings["namespace"]!r}')
+    if settings['security'] not in SECURITY_MODES:
+        raise ScenarioError(
+            f'{path}: security must be one of {", ".join(SECURITY_MODES)}, '
+            f'got {settings["security"]!r}'
+        )
     if settings['expect'] not in EXPECTATIONS:
         raise ScenarioError(
             f'{path}: expect must be one of {", ".join(EXPECTATIONS)}, got {settings["expect"]!r}'
@@ -275,4 +289,5 @@ def load_scenario(path: Path, *, overrides: dict[str, Any] | None = None) -> Sce
         nodes=tuple(nodes),
         text=_as_run(path, settings, nodes, overrides),
         expect=settings['expect'],
+        security=settings['security'],
     )

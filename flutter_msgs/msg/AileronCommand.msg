@@ -26,3 +26,6 @@ uint8 mode
 # True when the STR's health monitor has the law on its fallback (the last known-good
 # theta) instead of the current estimate; see StrState.health.
 bool fallback
+
+# Sender, counter and tag (docs/security.md); checked by every receiver in a secured run.
+Authentication auth

@@ -31,3 +31,14 @@ bool diverged
 # Sample index and simulated time at which the run diverged; -1 and NaN while it has not.
 int64 divergence_sample
 float64 divergence_time
+
+# The plant's own defence (docs/security.md), cumulative counts since the start:
+# commands refused without acting on them: not authenticated (missing or bad tag, a sender
+# other than the STR, a replayed or reordered counter), for a sample not yet published, a
+# second command for the same sample, or not finite. A refused command is as a missing one:
+# the plant holds or zeroes as for a deadline miss [count].
+uint64 refused_commands
+# Authenticated commands beyond the actuator limit, applied clamped to it [count].
+uint64 clamped_commands
+# Other control messages refused (stores release, supervisor status) [count].
+uint64 refused_messages

@@ -16,3 +16,6 @@ uint8 source
 
 # Free-text reason, for the flight log.
 string reason
+
+# Sender, counter and tag (docs/security.md); checked by every receiver in a secured run.
+Authentication auth

@@ -9,6 +9,8 @@ uint8 ACTION_CONTROLLER_BACK = 5  # commands resumed
 uint8 ACTION_STR_FALLBACK = 6     # the STR's health monitor put the law on its fallback
 uint8 ACTION_STR_RESUMED = 7      # the STR took its estimate back (adaptation re-entered)
 uint8 ACTION_DIVERGED = 8         # the plant crossed its structural limit: the run diverged
+uint8 ACTION_INTRUSION = 9        # an unexpected publisher on a control topic, or refused
+                                  # (unauthenticated) control messages; detail says which
 
 std_msgs/Header header
 

@@ -23,3 +23,6 @@ bool stores_released
 
 # Sample from which the adaptive mode was requested; -1 while not requested.
 int64 mode_switch_sample
+
+# Sender, counter and tag (docs/security.md); checked by every receiver in a secured run.
+Authentication auth

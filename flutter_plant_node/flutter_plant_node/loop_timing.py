@@ -5,6 +5,7 @@ Kept free of rclpy so that its rules (k = 1 timing, hold or zero on loss) are un
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 from enum import Enum
 
@@ -27,6 +28,11 @@ class CommandLatch:
     sample t. If it has not arrived, that is a deadline miss: the plant holds the last command,
     or zeroes it once ``loss_after`` consecutive misses show that the controller is gone and the
     loss action is ZERO.
+
+    Whatever arrives from the network, the latch defends the actuator itself: it refuses a
+    command that is not finite, that answers a sample not yet published, or that repeats one
+    already latched (the first one stands), and clamps what it takes to +/- ``limit``. A
+    refused command is as a missing one: the fail-safe of a deadline miss stays in force.
     """
 
     loss_action: LossAction = LossAction.HOLD
@@ -35,13 +41,27 @@ class CommandLatch:
     deadline_misses: int = 0
     late_commands: int = 0
     consecutive_misses: int = 0
+    #: Actuator limit [rad]: a latched command beyond it is applied clamped to it.
+    limit: float = math.inf
+    refused_commands: int = 0  # not finite, for a future sample, or a duplicate
+    clamped_commands: int = 0
     _pending: dict[int, float] = field(default_factory=dict)
 
     def offer(self, sample_sequence: int, applied: float, *, newest_published: int) -> bool:
-        """Take a command answering ``sample_sequence``; return False if it came too late."""
+        """Take a command answering ``sample_sequence``; False if late or refused."""
         if sample_sequence < newest_published:
             self.late_commands += 1
             return False
+        if (
+            not math.isfinite(applied)
+            or sample_sequence > newest_published
+            or sample_sequence in self._pending
+        ):
+            self.refused_commands += 1
+            return False
+        if abs(applied) > self.limit:
+            self.clamped_commands += 1
+            applied = math.copysign(self.limit, applied)
         self._pending[sample_sequence] = applied
         return True
 

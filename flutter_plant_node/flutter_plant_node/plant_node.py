@@ -46,6 +46,7 @@ from flutter_msgs.msg import (
     SupervisorStatus,
 )
 from flutter_msgs.msg import FlightCondition as FlightConditionMsg
+from flutter_node_common.authentication import KeystoreError
 from flutter_node_common.conversions import seconds_to_time
 from flutter_node_common.graph import (
     AILERON_COMMAND,
@@ -58,6 +59,7 @@ from flutter_node_common.graph import (
     SUPERVISOR_STATUS,
     qos_for,
 )
+from flutter_node_common.message_auth import ControlAuth, declare_keystore
 from flutter_node_common.parameters import LoggedParameterChanges, declare, float_range, int_range
 from flutter_node_common.publishing import GuardedPublisher, wait_for_acknowledgements
 from flutter_node_common.readers import declare_expected_readers, describe_shortfall, shortfall
@@ -74,6 +76,9 @@ if TYPE_CHECKING:
 
 __all__ = ['PlantNode', 'main']
 
+
+#: Refused messages logged one by one; the rest are counted in plant_status.
+_LOGGED_REFUSALS = 20
 
 _STORES_TO_MSG = {
     StoresConfiguration.CARRIED: FlightConditionMsg.STORES_CARRIED,
@@ -122,8 +127,21 @@ class PlantNode(LoggedParameterChanges, Node):
         self._truth = self._plant.model  # second-order truth; costly to refit for full order
         self._truth_index = -1
         self._latch = CommandLatch(
-            loss_action=LossAction(p['loss_action']), loss_after=p['loss_after_samples']
+            loss_action=LossAction(p['loss_action']),
+            loss_after=p['loss_after_samples'],
+            limit=p['actuator_limit'],
         )
+        try:  # the keystore of a secured run: a bad one stops the plant before sample 0
+            self._auth = ControlAuth(
+                'plant',
+                declare_keystore(self),
+                (AILERON_COMMAND.name, STORES_RELEASE.name, SUPERVISOR_STATUS.name),
+            )
+        except KeystoreError as error:
+            self.get_logger().fatal(f'plant cannot start: {error}')
+            raise
+        self._refused_commands = 0  # not authenticated (the latch counts its own refusals)
+        self._refused_messages = 0
         self._index = -1  # sequence of the last published sample
         self._release_sample: int | None = None  # first sample of the released plant
         # Lockstep's second gate: the supervisor has handled the last sample.
@@ -345,6 +363,15 @@ class PlantNode(LoggedParameterChanges, Node):
                 **ro,
                 constraints='hold or zero',
             ),
+            'actuator_limit': declare(
+                self,
+                'actuator_limit',
+                0.1,
+                'Aileron limit [rad]: the plant clamps every command to +/- this, whatever the '
+                'STR sent (the STR has its own limit, the same by default)',
+                value_range=float_range(1e-6, 1.0),
+                **ro,
+            ),
             'loss_after_samples': declare(
                 self,
                 'loss_after_samples',
@@ -475,14 +502,34 @@ class PlantNode(LoggedParameterChanges, Node):
             self._latency.append(
                 (msg.sample_sequence, self._publish_ns.pop(msg.sample_sequence), now)
             )
+        refusal = self._auth.check(AILERON_COMMAND.name, msg)
+        if refusal is not None:
+            self._refused_commands += 1
+            self._log_refusal(AILERON_COMMAND.name, refusal.value, msg.auth.sender)
+            return
         applied = float(msg.applied)
         if not np.isfinite(applied):
             self.get_logger().error(f'non-finite command for sample {msg.sample_sequence} ignored')
-            return
+        refused_before = self._latch.refused_commands
         self._latch.offer(msg.sample_sequence, applied, newest_published=self._index)
+        if self._latch.refused_commands > refused_before:
+            self._log_refusal(AILERON_COMMAND.name, f'sample {msg.sample_sequence}', 'str')
         self._advance_if_answered()
 
+    def _log_refusal(self, channel: str, reason: str, sender: str) -> None:
+        total = self._refused_commands + self._refused_messages + self._latch.refused_commands
+        if total <= _LOGGED_REFUSALS:  # then the counts in plant_status tell the rest
+            self.get_logger().error(
+                f'refused {channel} message ({reason}, sender {sender or "(none)"!r}); '
+                f'{total} refused so far'
+            )
+
     def _on_supervisor_status(self, msg: SupervisorStatus) -> None:
+        refusal = self._auth.check(SUPERVISOR_STATUS.name, msg)
+        if refusal is not None:
+            self._refused_messages += 1
+            self._log_refusal(SUPERVISOR_STATUS.name, refusal.value, msg.auth.sender)
+            return
         self._supervisor_done = max(self._supervisor_done, int(msg.sample_index))
         self._advance_if_answered()
 
@@ -624,11 +671,19 @@ class PlantNode(LoggedParameterChanges, Node):
             diverged=crossing is not None,
             divergence_sample=-1 if crossing is None else crossing.sample,
             divergence_time=float('nan') if crossing is None else crossing.time,
+            refused_commands=self._refused_commands + self._latch.refused_commands,
+            clamped_commands=self._latch.clamped_commands,
+            refused_messages=self._refused_messages,
         )
         msg.header.stamp = self._stamp()
         self._status_pub.publish(msg)
 
     def _on_stores_release(self, msg: StoresReleaseEvent) -> None:
+        refusal = self._auth.check(STORES_RELEASE.name, msg)
+        if refusal is not None:
+            self._refused_messages += 1
+            self._log_refusal(STORES_RELEASE.name, refusal.value, msg.auth.sender)
+            return
         if self._release_sample is not None:
             return  # a repeated (latched) event
         self._release_sample = int(msg.sample_index)

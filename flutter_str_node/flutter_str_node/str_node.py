@@ -31,6 +31,7 @@ from flutter_core.str_parameters import (
 )
 from flutter_msgs.msg import AileronCommand, ModalSensorSample, StoresReleaseEvent, StrState
 from flutter_msgs.srv import SetControllerMode
+from flutter_node_common.authentication import KeystoreError, Refusal
 from flutter_node_common.graph import (
     AILERON_COMMAND,
     DIAGNOSTICS_TOPIC,
@@ -40,6 +41,7 @@ from flutter_node_common.graph import (
     STR_STATE,
     qos_for,
 )
+from flutter_node_common.message_auth import ControlAuth, declare_keystore
 from flutter_node_common.parameters import LoggedParameterChanges, declare, float_range, int_range
 from flutter_node_common.publishing import GuardedPublisher, wait_for_acknowledgements
 from flutter_node_common.readers import ReaderGate, declare_expected_readers
@@ -56,6 +58,8 @@ _MODE_TO_MSG = {
     ControllerMode.ADAPTIVE: AileronCommand.MODE_ADAPTIVE,
 }
 _MSG_TO_MODE = {value: mode for mode, value in _MODE_TO_MSG.items()}
+#: Refused control messages logged one by one; diagnostics count the rest.
+_LOGGED_REFUSALS = 20
 #: Wall time between two summary lines of dropped or gated samples [s]: a flood of bad
 #: samples costs one line per interval, not one per sample.
 LOG_SUMMARY_PERIOD_S = 1.0
@@ -137,6 +141,7 @@ class StrNode(LoggedParameterChanges, Node):
         self._str = SelfTuningRegulator(config, mode=mode)
         self._last_sequence = -1
         self._rejected = 0
+        self._refused_messages = 0  # control messages and parameter changes refused
         self._unlogged_rejected = 0
         self._unlogged_gated = 0
         self._next_summary = 0.0  # monotonic time of the next summary line
@@ -148,6 +153,16 @@ class StrNode(LoggedParameterChanges, Node):
         self._pending_mode: tuple[int, ControllerMode] | None = None
         self._pending_release: int | None = None
         self._late_events = 0
+        try:  # the keystore of a secured run: a bad one stops the STR before it serves
+            self._auth = ControlAuth(
+                'str',
+                declare_keystore(self),
+                (STORES_RELEASE.name, SET_CONTROLLER_MODE_SERVICE),
+            )
+        except KeystoreError as error:
+            self.get_logger().fatal(f'STR cannot start: {error}')
+            raise
+        self._syncing_mode = False  # our own write of `mode` after a (checked) service switch
 
         # A failed write is counted and logged, and the next sample is served (publishing.py).
         self._command_pub = GuardedPublisher(
@@ -212,6 +227,15 @@ class StrNode(LoggedParameterChanges, Node):
 
     def _validate_parameters(self, parameters: list[Parameter]) -> SetParametersResult:
         """Accept a change only if it gives a valid configuration (applied after the set)."""
+        if self._auth.secured and not self._syncing_mode:
+            # The parameter services cannot carry a tag: anyone on the domain could call them
+            # and switch the mode or retune the law. A secured run takes no run-time change.
+            self._refused_messages += 1
+            return SetParametersResult(
+                successful=False,
+                reason='secured run: parameters cannot be changed at run time (the parameter '
+                'services are not authenticated; run unsecured to tune)',
+            )
         try:
             self._config_after(parameters)
         except (ConfigurationError, ValueError, TypeError) as error:
@@ -271,7 +295,7 @@ class StrNode(LoggedParameterChanges, Node):
         later = (now.sec, now.nanosec) >= (sample.sec, sample.nanosec)
         command.header.stamp = now if later else sample
         command.header.frame_id = 'aileron'
-        self._command_pub.publish(command)
+        self._command_pub.publish(self._auth.sign(AILERON_COMMAND.name, command))
         state = StrState(
             sample_index=msg.sequence,
             samples_since_release=self._samples_since_release,
@@ -334,6 +358,9 @@ class StrNode(LoggedParameterChanges, Node):
             )
         elif self._unlogged_gated or (step is not None and step.gated):
             level, message = DiagnosticStatus.WARN, 'implausible sensor samples gated'
+        elif self._refused_messages:
+            level = DiagnosticStatus.ERROR
+            message = f'refused control messages: {self._auth.describe_refused()}'
         else:
             level, message = DiagnosticStatus.OK, 'estimator healthy'
         status = DiagnosticStatus(
@@ -351,6 +378,8 @@ class StrNode(LoggedParameterChanges, Node):
                 KeyValue(key='gated_samples', value=str(gated)),
                 KeyValue(key='rejected_samples', value=str(self._rejected)),
                 KeyValue(key='sample_index', value=str(self._last_sequence)),
+                KeyValue(key='secured', value=str(self._auth.secured)),
+                KeyValue(key='refused_messages', value=str(self._refused_messages)),
             ],
         )
         array = DiagnosticArray(status=[status])
@@ -375,14 +404,30 @@ class StrNode(LoggedParameterChanges, Node):
         self.get_logger().info(f'controller mode -> {mode.name} at sample {sequence}')
         if sync_parameter:
             # A switch by service must leave the `mode` parameter telling the truth.
-            self.set_parameters([Parameter('mode', value=mode.name.lower())])
+            self._syncing_mode = True
+            try:
+                self.set_parameters([Parameter('mode', value=mode.name.lower())])
+            finally:
+                self._syncing_mode = False
 
     def _start_release(self, sequence: int) -> None:
         self._str.start_stores_release()
         self._samples_since_release = 0
         self.get_logger().info(f'stores released: beta schedule started at sample {sequence}')
 
+    def _refused(self, channel: str, refusal: Refusal, sender: str) -> None:
+        self._refused_messages += 1
+        if self._refused_messages <= _LOGGED_REFUSALS:  # then diagnostics count the rest
+            self.get_logger().error(
+                f'refused {channel} ({refusal.value}, sender {sender or "(none)"!r}); '
+                f'{self._refused_messages} refused so far'
+            )
+
     def _on_stores_release(self, msg: StoresReleaseEvent) -> None:
+        refusal = self._auth.check(STORES_RELEASE.name, msg)
+        if refusal is not None:
+            self._refused(STORES_RELEASE.name, refusal, msg.auth.sender)
+            return
         if msg.sample_index in self._seen_releases:
             return  # the same latched event seen again
         self._seen_releases.add(msg.sample_index)
@@ -400,6 +445,12 @@ class StrNode(LoggedParameterChanges, Node):
         self, request: SetControllerMode.Request, response: SetControllerMode.Response
     ) -> SetControllerMode.Response:
         response.previous_mode = _MODE_TO_MSG[self._str.mode]
+        refusal = self._auth.check(SET_CONTROLLER_MODE_SERVICE, request)
+        if refusal is not None:
+            self._refused(SET_CONTROLLER_MODE_SERVICE, refusal, request.auth.sender)
+            response.success = False
+            response.message = f'refused: {refusal.value}'
+            return response
         mode = _MSG_TO_MODE.get(request.mode)
         if mode is None:
             response.success = False

@@ -15,6 +15,7 @@ once at start-up, so a set at run time would report success and change nothing.
 from __future__ import annotations
 
 import math
+import time
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rclpy.clock import Clock, ClockType
@@ -30,6 +31,7 @@ from flutter_msgs.msg import (
     SupervisorStatus,
 )
 from flutter_msgs.srv import ReleaseStores, SetControllerMode
+from flutter_node_common.authentication import KeystoreError
 from flutter_node_common.graph import (
     AILERON_COMMAND,
     DIAGNOSTICS_TOPIC,
@@ -43,10 +45,12 @@ from flutter_node_common.graph import (
     SUPERVISOR_STATUS,
     qos_for,
 )
+from flutter_node_common.message_auth import ControlAuth, declare_keystore
 from flutter_node_common.parameters import LoggedParameterChanges, declare, float_range, int_range
 from flutter_node_common.publishing import wait_for_acknowledgements
 from flutter_node_common.readers import ReaderGate, declare_expected_readers
 from flutter_node_common.runtime import run_node
+from flutter_supervisor.intrusion import EXPECTED_PUBLISHERS, Endpoint, IntrusionWatch
 from flutter_supervisor.watch import (
     DivergenceReport,
     Edge,
@@ -60,6 +64,10 @@ from flutter_supervisor.watch import (
 )
 
 __all__ = ['SupervisorNode', 'main']
+
+
+#: Period of the intrusion watch's look at the graph [s] (wall clock): within one second.
+INTRUSION_PERIOD_S = 0.25
 
 
 class SupervisorNode(LoggedParameterChanges, Node):
@@ -145,6 +153,16 @@ class SupervisorNode(LoggedParameterChanges, Node):
         self._mode_switched = False
         self._health = Health.OK
         self._lost = False
+        try:  # the keystore of a secured run: a bad one stops the supervisor at start
+            self._auth = ControlAuth(
+                'supervisor', declare_keystore(self), (AILERON_COMMAND.name, RELEASE_STORES_SERVICE)
+            )
+        except KeystoreError as error:
+            self.get_logger().fatal(f'supervisor cannot start: {error}')
+            raise
+        self._intrusions = IntrusionWatch(namespace=self.get_namespace())
+        self._reported_refusals = 0  # refusals (ours and the plant's) already reported
+        self._plant_refused = 0
 
         self._release_pub = self.create_publisher(
             StoresReleaseEvent, STORES_RELEASE.name, qos_for(STORES_RELEASE)
@@ -184,6 +202,12 @@ class SupervisorNode(LoggedParameterChanges, Node):
         self._retry_timer = self.create_timer(
             0.02, self._maybe_switch_mode, clock=Clock(clock_type=ClockType.STEADY_TIME)
         )
+        # Wall clock: an intruder is reported within INTRUSION_PERIOD_S, whatever sim time does.
+        self.create_timer(
+            INTRUSION_PERIOD_S, self._watch_graph, clock=Clock(clock_type=ClockType.STEADY_TIME)
+        )
+        if not self._auth.secured:
+            self.get_logger().warning('unsecured: control messages are neither signed nor checked')
 
     def _subscribe_to_sensor(self) -> None:
         self.create_subscription(
@@ -235,9 +259,11 @@ class SupervisorNode(LoggedParameterChanges, Node):
             mode_switch_sample=-1 if self._switch_sample is None else self._switch_sample,
         )
         status.header.stamp = sample.header.stamp
-        self._status_pub.publish(status)
+        self._status_pub.publish(self._auth.sign(SUPERVISOR_STATUS.name, status))
 
     def _on_command(self, msg: AileronCommand) -> None:
+        if self._auth.check(AILERON_COMMAND.name, msg) is not None:
+            return  # not the STR's: counted, reported by _watch_graph; not fed to the watch
         self._watch.on_command(msg.saturated)
         self._str_mode = msg.mode
         edge = self._fallback.update(msg.fallback)
@@ -279,6 +305,7 @@ class SupervisorNode(LoggedParameterChanges, Node):
             )
 
     def _on_plant_status(self, msg: PlantStatus) -> None:
+        self._plant_refused = int(msg.refused_commands) + int(msg.refused_messages)
         report = self._divergence
         if not report.on_status(
             msg.diverged, msg.divergence_sample, msg.divergence_time, msg.structural_limit
@@ -314,6 +341,12 @@ class SupervisorNode(LoggedParameterChanges, Node):
     def _on_release_request(
         self, request: ReleaseStores.Request, response: ReleaseStores.Response
     ) -> ReleaseStores.Response:
+        refusal = self._auth.check(RELEASE_STORES_SERVICE, request)
+        if refusal is not None:
+            response.accepted = False
+            response.sample_index = self._sample_index
+            response.message = f'refused: {refusal.value}'
+            return response
         if self._stores_released:
             response.accepted = False
             response.sample_index = self._sample_index
@@ -334,7 +367,7 @@ class SupervisorNode(LoggedParameterChanges, Node):
         self._stores_released = True
         event = StoresReleaseEvent(sample_index=effective_sample, source=source, reason=reason)
         event.header.stamp = self.get_clock().now().to_msg()
-        self._release_pub.publish(event)
+        self._release_pub.publish(self._auth.sign(STORES_RELEASE.name, event))
         self._event(
             SupervisorEvent.ACTION_STORES_RELEASE,
             f'stores release from sample {effective_sample}: {reason}',
@@ -357,7 +390,7 @@ class SupervisorNode(LoggedParameterChanges, Node):
         request = SetControllerMode.Request(
             mode=AileronCommand.MODE_ADAPTIVE, effective_sample=self._switch_sample
         )
-        future = self._mode_client.call_async(request)
+        future = self._mode_client.call_async(self._auth.sign(SET_CONTROLLER_MODE_SERVICE, request))
         future.add_done_callback(self._on_mode_switched)
 
     def _on_mode_switched(self, future) -> None:
@@ -382,6 +415,40 @@ class SupervisorNode(LoggedParameterChanges, Node):
         if self._held_sample is not None:
             self._publish_status(self._held_sample)
             self._held_sample = None
+
+    # -- intrusion watch --------------------------------------------------------------------
+    def _watch_graph(self) -> None:
+        """Report new unexpected publishers on the control topics, and new refusals."""
+        for topic in EXPECTED_PUBLISHERS:
+            infos = self.get_publishers_info_by_topic(self.resolve_topic_name(topic))
+            endpoints = [
+                Endpoint(i.node_name, i.node_namespace, bytes(i.endpoint_gid).hex()) for i in infos
+            ]
+            for intruder in self._intrusions.observe(topic, endpoints, time.monotonic()):
+                detail = (
+                    f'INTRUSION: unexpected publisher on {topic}: node '
+                    f'{intruder.node_namespace.rstrip("/")}/{intruder.node_name} '
+                    f'(gid {intruder.gid})'
+                )
+                self.get_logger().error(detail)
+                self._event(SupervisorEvent.ACTION_INTRUSION, detail)
+                self._publish_diagnostics()
+        refused = self._refusals()
+        if refused > self._reported_refusals:
+            # One event per poll for the refusals since the last: each is counted in it
+            # (a flood must not become a flood of events).
+            detail = (
+                f'INTRUSION: {refused - self._reported_refusals} control messages refused '
+                f'({refused} in all; supervisor saw {self._auth.describe_refused()}; plant '
+                f'refused {self._plant_refused})'
+            )
+            self._reported_refusals = refused
+            self.get_logger().error(detail)
+            self._event(SupervisorEvent.ACTION_INTRUSION, detail)
+            self._publish_diagnostics()
+
+    def _refusals(self) -> int:
+        return self._auth.refused_total() + self._plant_refused
 
     # -- health -----------------------------------------------------------------------------
     def _check_health(self) -> None:
@@ -417,7 +484,7 @@ class SupervisorNode(LoggedParameterChanges, Node):
         level = self._health
         if self._fallback.state:
             level = max(level, Health.WARN)
-        if self._divergence.diverged:
+        if self._divergence.diverged or self._intrusions.intruders or self._refusals():
             level = Health.ERROR
         return Health(level)
 
@@ -428,6 +495,12 @@ class SupervisorNode(LoggedParameterChanges, Node):
         if self._divergence.diverged:
             d = self._divergence
             parts.insert(0, f'DIVERGED at sample {d.sample} (t = {d.time:.4f} s)')
+        if self._intrusions.intruders or self._refusals():
+            parts.insert(
+                0,
+                f'INTRUSION: {self._intrusions.intruders} unexpected publishers, '
+                f'{self._refusals()} control messages refused',
+            )
         return '; '.join(parts)
 
     def _publish_diagnostics(self) -> None:
@@ -450,6 +523,9 @@ class SupervisorNode(LoggedParameterChanges, Node):
                 KeyValue(key='speed_ratio', value=f'{self._speed_ratio:.4f}'),
                 KeyValue(key='stores_released', value=str(self._stores_released)),
                 KeyValue(key='sample_index', value=str(self._sample_index)),
+                KeyValue(key='secured', value=str(self._auth.secured)),
+                KeyValue(key='unexpected_publishers', value=str(self._intrusions.intruders)),
+                KeyValue(key='refused_control_messages', value=str(self._refusals())),
             ],
         )
         array = DiagnosticArray(status=[status])
