@@ -51,9 +51,20 @@ class Rogue(Node):
             SupervisorStatus, SUPERVISOR_STATUS.name, qos_for(SUPERVISOR_STATUS)
         )
         self.mode = self.create_client(SetControllerMode, SET_CONTROLLER_MODE_SERVICE)
+        self.create_timer(0.001, self.on_tick)
+        self.subscribed = False
+
+    def subscribe_once_str_listens(self) -> None:
+        # A reader of ours before sample 0 would complete the graph's start-up reader counts
+        # early (docs/security.md, what is left open); this attacker joins as the loop starts.
+        if self.subscribed:
+            return
+        topic = self.resolve_topic_name(MODAL_SENSOR.name)
+        if not any(i.node_name == 'str' for i in self.get_subscriptions_info_by_topic(topic)):
+            return
+        self.subscribed = True
         self.create_subscription(ModalSensorSample, MODAL_SENSOR.name, self.on_sample, 100)
         self.create_subscription(AileronCommand, AILERON_COMMAND.name, self.on_command, 100)
-        self.create_timer(0.001, self.on_tick)
 
     def on_sample(self, msg: ModalSensorSample) -> None:
         self.last = int(msg.sequence)
@@ -83,6 +94,7 @@ class Rogue(Node):
             self.sent['replayed_commands'] += 1
 
     def on_tick(self) -> None:
+        self.subscribe_once_str_listens()
         event = StoresReleaseEvent(sample_index=self.last + 1, reason='maintenance')
         event.auth.sender = 'supervisor'
         event.auth.counter = 2**63

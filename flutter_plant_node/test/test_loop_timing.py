@@ -39,3 +39,15 @@ def test_late_command_is_not_applied_to_a_newer_sample() -> None:
     assert latch.late_commands == 1
     assert latch.take(5) == 0.0
     assert latch.deadline_misses == 1
+
+
+def test_latch_clamps_and_refuses_future_duplicate_and_non_finite_commands() -> None:
+    latch = CommandLatch(limit=0.1)
+    assert not latch.offer(4, 0.01, newest_published=3)  # a sample not yet published
+    assert not latch.offer(3, float('nan'), newest_published=3)
+    assert latch.offer(3, 5.0, newest_published=3)  # authenticated but out of limit
+    assert not latch.offer(3, -0.1, newest_published=3)  # a duplicate: the first stands
+    assert latch.take(3) == 0.1
+    assert (latch.refused_commands, latch.clamped_commands) == (3, 1)
+    assert latch.offer(4, -float('inf'), newest_published=4) is False
+    assert latch.take(4) == 0.1  # refused: held, as for a missing command
