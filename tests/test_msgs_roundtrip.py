@@ -33,6 +33,9 @@ def _filled(msg_type: type, salt: int) -> Any:
             current.frame_id = f'frame-{value}'
         elif field_type == 'builtin_interfaces/Time':
             current.sec, current.nanosec = value, value * 7
+        elif field_type == 'flutter_msgs/Authentication':
+            current.sender, current.counter = f'sender-{value}', 2**63 + value
+            current.tag = [(value + k) % 256 for k in range(16)]
         elif field_type == 'string':
             setattr(message, field, f'text-{value}-äü')
         elif field_type == 'boolean':

@@ -203,10 +203,14 @@ class SupervisorNode(LoggedParameterChanges, Node):
             0.02, self._maybe_switch_mode, clock=Clock(clock_type=ClockType.STEADY_TIME)
         )
         # Wall clock: an intruder is reported within INTRUSION_PERIOD_S, whatever sim time does.
-        self.create_timer(
-            INTRUSION_PERIOD_S, self._watch_graph, clock=Clock(clock_type=ClockType.STEADY_TIME)
-        )
-        if not self._auth.secured:
+        # Secured runs only: an unsecured graph is open by choice (tests drive it by hand).
+        if self._auth.secured:
+            self.create_timer(
+                INTRUSION_PERIOD_S,
+                self._watch_graph,
+                clock=Clock(clock_type=ClockType.STEADY_TIME),
+            )
+        else:
             self.get_logger().warning('unsecured: control messages are neither signed nor checked')
 
     def _subscribe_to_sensor(self) -> None:
