@@ -88,6 +88,7 @@ def run_case(
     out: Path,
     record: bool = False,
     rt_priority: int | None = None,
+    security: str = 'secured',
 ) -> dict[str, object]:
     scenario = load_scenario(
         find_scenario('constant_speed'),
@@ -96,6 +97,7 @@ def run_case(
             'lockstep': lockstep,
             'plant.sample_rate': rate,
             'plant.latency_log': str(out / f'timing-{executor}-{rate:g}-{lockstep}.npz'),
+            'security': security,
         },
     )
     if rt_priority is not None:  # 0: every node on the default scheduler
