@@ -26,6 +26,7 @@ setup(
         'console_scripts': [
             'run_scenario = flutter_bringup.runner:main',
             'full_order_campaign = flutter_bringup.full_order_campaign:main',
+            'make_keystore = flutter_bringup.keystore:main',
         ],
     },
 )
