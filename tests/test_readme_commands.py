@@ -121,6 +121,7 @@ def _check_scenario(line: str, out: str, work: Path) -> None:
         assert doc['nodes'][node]['parameters'][param] == yaml.safe_load(value), key
     if '--seed' in words:
         assert doc['seed'] == int(words[words.index('--seed') + 1])
+    assert doc['security'] == ('unsecured' if '--unsecured' in words else 'secured')
 
 
 def _check_recovered(line: str, out: str, work: Path) -> None:

@@ -122,8 +122,11 @@ def test_every_runner_set_parameter_is_one_the_runner_sets() -> None:
     """Each parameter RUNNER_SET refuses is one that node_parameters sets."""
     scenario = _stores_release()
     started = {n.name for n in scenario.nodes}
+    # As run_scenario calls it for a secured run (the default): with the run's keystore.
     given = {
-        name: node_parameters(scenario, scenario.node(name), Path('bag'), started=started)
+        name: node_parameters(
+            scenario, scenario.node(name), Path('bag'), started=started, keystore=Path('keys')
+        )
         for name in started
     }
     for (node, param), _instead in RUNNER_SET.items():
