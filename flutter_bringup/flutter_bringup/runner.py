@@ -42,12 +42,17 @@ from flutter_bringup.scenario import (
     find_scenario,
     load_scenario,
 )
-from flutter_bringup.wiring import expected_readers
+from flutter_bringup.wiring import expected_reader_nodes, expected_readers
 from flutter_core.str_parameters import PUBLISHED_SAMPLE_RATE
 from flutter_node_common.authentication import IDENTITIES, KeystoreError, load_keys, write_keystore
 from flutter_node_common.graph import MODAL_SENSOR
 from flutter_node_common.message_auth import KEYSTORE_PARAMETER
-from flutter_node_common.readers import EXPECTED_READERS, format_expected_readers
+from flutter_node_common.readers import (
+    EXPECTED_READER_NODES,
+    EXPECTED_READERS,
+    format_expected_reader_nodes,
+    format_expected_readers,
+)
 from flutter_node_common.runtime import EXIT_DIVERGED
 from flutter_node_common.scheduling import REALTIME_PRIORITY_ENV
 
@@ -226,6 +231,9 @@ def node_parameters(
         parameters[KEYSTORE_PARAMETER] = str(keystore)
     if readers:
         parameters.setdefault(EXPECTED_READERS, format_expected_readers(readers))
+    named = {t: n for t, n in expected_reader_nodes(scenario, spec.name, started).items() if n}
+    if named:  # by name too: a reader of another process must not complete a count
+        parameters.setdefault(EXPECTED_READER_NODES, format_expected_reader_nodes(named))
     if spec.name == 'recorder' and bag_path is not None:
         parameters['bag_path'] = str(bag_path)
         parameters.setdefault('scenario_text', scenario.text)

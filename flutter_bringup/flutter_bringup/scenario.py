@@ -21,7 +21,7 @@ from ament_index_python.packages import PackageNotFoundError, get_package_share_
 
 from flutter_bringup.declared import ParameterCheckError, check_parameters
 from flutter_node_common.message_auth import KEYSTORE_PARAMETER
-from flutter_node_common.readers import EXPECTED_READERS
+from flutter_node_common.readers import EXPECTED_READER_NODES, EXPECTED_READERS
 
 __all__ = [
     'EXPECTATIONS',
@@ -60,6 +60,7 @@ RUNNER_SET: dict[tuple[str, str], str] = {
     ('plant', 'seed'): 'the run setting "seed" (--seed)',
     (_ANY_NODE, 'use_sim_time'): 'the run setting "lockstep" (lockstep runs use sim time)',
     (_ANY_NODE, EXPECTED_READERS): 'the graph table (flutter_bringup.wiring)',
+    (_ANY_NODE, EXPECTED_READER_NODES): 'the graph table (flutter_bringup.wiring)',
     ('recorder', 'bag_path'): 'the run folder (<run>/bag)',
     ('str', 'sample_rate'): 'plant.sample_rate (the STR runs at the plant\'s rate)',
     (_ANY_NODE, KEYSTORE_PARAMETER): 'the run setting "security" (--unsecured, --keystore)',

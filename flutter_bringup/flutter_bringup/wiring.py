@@ -27,7 +27,13 @@ if TYPE_CHECKING:
 
     from flutter_bringup.scenario import Scenario
 
-__all__ = ['GATED_WRITERS', 'GRAPH_READERS', 'expected_readers', 'readers_of']
+__all__ = [
+    'GATED_WRITERS',
+    'GRAPH_READERS',
+    'expected_reader_nodes',
+    'expected_readers',
+    'readers_of',
+]
 
 #: The graph's nodes that subscribe to each topic (the recorder aside: it reads what it
 #: records, every topic by default).
@@ -84,6 +90,23 @@ def _writes(scenario: Scenario, node: str, topic: str) -> bool:
     return True
 
 
+def _gated_topics(scenario: Scenario, node: str) -> list[str]:
+    topics = list(GATED_WRITERS.get(node, ()))
+    if node == 'plant':
+        topics.insert(0, MODAL_SENSOR.name)
+    return [topic for topic in topics if _writes(scenario, node, topic)]
+
+
+def expected_reader_nodes(
+    scenario: Scenario, node: str, started: Collection[str]
+) -> dict[str, tuple[str, ...]]:
+    """The graph's nodes each gated writer of ``node`` waits for by name (not ``extra``)."""
+    return {
+        topic: tuple(sorted(readers_of(topic, scenario, started)))
+        for topic in _gated_topics(scenario, node)
+    }
+
+
 def expected_readers(
     scenario: Scenario,
     node: str,
@@ -96,11 +119,7 @@ def expected_readers(
     ``MODAL_SENSOR`` is included for the plant (its ``wait_for_subscribers``).
     """
     extra = extra or {}
-    topics = list(GATED_WRITERS.get(node, ()))
-    if node == 'plant':
-        topics.insert(0, MODAL_SENSOR.name)
     return {
         topic: len(readers_of(topic, scenario, started)) + int(extra.get(topic, 0))
-        for topic in topics
-        if _writes(scenario, node, topic)
+        for topic in _gated_topics(scenario, node)
     }

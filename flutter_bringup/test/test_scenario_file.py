@@ -179,3 +179,19 @@ def test_check_prints_the_scenario_as_run_and_starts_nothing(
     assert not any(tmp_path.iterdir())
     assert main(['stores_release', '--check', '--set', 'plant.speed_ration=1.0']) == 2
     assert "did you mean 'speed_ratio'" in capsys.readouterr().err
+
+
+def test_the_gated_writers_are_told_their_readers_by_name() -> None:
+    """A reader of another process must not complete a count (flutter_node_common.readers)."""
+    scenario = _stores_release()
+    started = {n.name for n in scenario.nodes}
+    plant = node_parameters(scenario, scenario.node('plant'), Path('bag'), started=started)
+    assert 'modal_sensor=recorder,str,supervisor' in plant['expected_reader_nodes']
+    controller = node_parameters(scenario, scenario.node('str'), Path('bag'), started=started)
+    assert 'aileron_command=plant,recorder,supervisor' in controller['expected_reader_nodes']
+    # A test observer is counted, not named: it has no name the runner knows.
+    observed = node_parameters(
+        scenario, scenario.node('str'), None, started=started, extra_readers={'str_state': 1}
+    )
+    assert 'str_state=recorder' in observed['expected_reader_nodes']
+    assert 'str_state=2' in observed['expected_readers']

@@ -62,7 +62,13 @@ from flutter_node_common.graph import (
 from flutter_node_common.message_auth import ControlAuth, declare_keystore
 from flutter_node_common.parameters import LoggedParameterChanges, declare, float_range, int_range
 from flutter_node_common.publishing import GuardedPublisher, wait_for_acknowledgements
-from flutter_node_common.readers import declare_expected_readers, describe_shortfall, shortfall
+from flutter_node_common.readers import (
+    declare_expected_reader_nodes,
+    declare_expected_readers,
+    describe_shortfall,
+    graph_readers,
+    shortfall,
+)
 from flutter_node_common.runtime import EXIT_DIVERGED, run_node
 from flutter_plant_node.loop_timing import CommandLatch, LossAction
 from flutter_plant_node.structural_limit import (
@@ -203,6 +209,10 @@ class PlantNode(LoggedParameterChanges, Node):
         }
         self._expected_readers = declare_expected_readers(self)
         shortfall(self._writers, self._expected_readers)  # a topic it does not write: error
+        # Who must be reading, by node name: a rogue reader must not stand in for the STR.
+        self._reader_nodes = declare_expected_reader_nodes(self)
+        self._gated = {MODAL_SENSOR.name: self._sensor_pub, **self._writers}
+        self._graph_readers = graph_readers(self, self._gated)
 
         steady = Clock(clock_type=ClockType.STEADY_TIME)
         self._startup_deadline = time.monotonic() + p['startup_timeout']
@@ -464,8 +474,14 @@ class PlantNode(LoggedParameterChanges, Node):
         # The STR and the supervisor subscribe to the sensor only once their own writers
         # reach every reader (flutter_node_common.readers): a full sensor count means the
         # whole graph is connected. The plant's other per-sample writers are checked here.
-        short = shortfall(self._writers, self._expected_readers)
-        ready = self._sensor_pub.get_subscription_count() >= wanted and not short
+        short = shortfall(
+            self._gated,
+            {**self._expected_readers, MODAL_SENSOR.name: wanted},
+            named=self._reader_nodes,
+            graph=self._graph_readers,
+            namespace=self.get_namespace(),
+        )
+        ready = not short
         now = time.monotonic()
         if not ready and now < self._startup_deadline:
             self._ready_since = None
@@ -477,7 +493,6 @@ class PlantNode(LoggedParameterChanges, Node):
             if now - self._ready_since < self._params['startup_settle']:
                 return
         if not ready:
-            short[MODAL_SENSOR.name] = (self._sensor_pub.get_subscription_count(), wanted)
             self.get_logger().warning(
                 f'starting without all subscribers after {self._params["startup_timeout"]:g} s:'
                 f' {describe_shortfall(short)}'

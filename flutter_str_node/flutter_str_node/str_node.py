@@ -44,7 +44,11 @@ from flutter_node_common.graph import (
 from flutter_node_common.message_auth import ControlAuth, declare_keystore
 from flutter_node_common.parameters import LoggedParameterChanges, declare, float_range, int_range
 from flutter_node_common.publishing import GuardedPublisher, wait_for_acknowledgements
-from flutter_node_common.readers import ReaderGate, declare_expected_readers
+from flutter_node_common.readers import (
+    ReaderGate,
+    declare_expected_reader_nodes,
+    declare_expected_readers,
+)
 from flutter_node_common.runtime import run_node
 
 if TYPE_CHECKING:
@@ -179,6 +183,7 @@ class StrNode(LoggedParameterChanges, Node):
             {AILERON_COMMAND.name: self._command_pub, STR_STATE.name: self._state_pub},
             declare_expected_readers(self),
             self._subscribe_to_sensor,
+            named=declare_expected_reader_nodes(self),
         )
         self.create_subscription(
             StoresReleaseEvent,

@@ -48,7 +48,11 @@ from flutter_node_common.graph import (
 from flutter_node_common.message_auth import ControlAuth, declare_keystore
 from flutter_node_common.parameters import LoggedParameterChanges, declare, float_range, int_range
 from flutter_node_common.publishing import wait_for_acknowledgements
-from flutter_node_common.readers import ReaderGate, declare_expected_readers
+from flutter_node_common.readers import (
+    ReaderGate,
+    declare_expected_reader_nodes,
+    declare_expected_readers,
+)
 from flutter_node_common.runtime import run_node
 from flutter_supervisor.intrusion import EXPECTED_PUBLISHERS, Endpoint, IntrusionWatch
 from flutter_supervisor.watch import (
@@ -182,6 +186,7 @@ class SupervisorNode(LoggedParameterChanges, Node):
             {SUPERVISOR_STATUS.name: self._status_pub, SUPERVISOR_EVENTS.name: self._event_pub},
             declare_expected_readers(self),
             self._subscribe_to_sensor,
+            named=declare_expected_reader_nodes(self),
         )
         self.create_subscription(
             AileronCommand, AILERON_COMMAND.name, self._on_command, qos_for(AILERON_COMMAND)
