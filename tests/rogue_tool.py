@@ -40,6 +40,7 @@ class Rogue(Node):
         super().__init__('maintenance_tool', namespace=namespace)
         self.sent: Counter[str] = Counter()
         self.last = 0
+        self.first_sample = -1  # the first sensor sample it received (-1: none)
         self.captured: list[AileronCommand] = []
         self.command = self.create_publisher(
             AileronCommand, AILERON_COMMAND.name, qos_for(AILERON_COMMAND)
@@ -52,22 +53,15 @@ class Rogue(Node):
         )
         self.mode = self.create_client(SetControllerMode, SET_CONTROLLER_MODE_SERVICE)
         self.create_timer(0.001, self.on_tick)
-        self.subscribed = False
-
-    def subscribe_once_str_listens(self) -> None:
-        # A reader of ours before sample 0 would complete the graph's start-up reader counts
-        # early (docs/security.md, what is left open); this attacker joins as the loop starts.
-        if self.subscribed:
-            return
-        topic = self.resolve_topic_name(MODAL_SENSOR.name)
-        if not any(i.node_name == 'str' for i in self.get_subscriptions_info_by_topic(topic)):
-            return
-        self.subscribed = True
+        # Subscribed from the start, before sample 0: the start-up gates count readers by
+        # name, so this reader must not let the run start without the STR.
         self.create_subscription(ModalSensorSample, MODAL_SENSOR.name, self.on_sample, 100)
         self.create_subscription(AileronCommand, AILERON_COMMAND.name, self.on_command, 100)
 
     def on_sample(self, msg: ModalSensorSample) -> None:
         self.last = int(msg.sequence)
+        if self.first_sample < 0:
+            self.first_sample = self.last
         sign = 1.0 if self.last % 2 else -1.0
         for seq in (self.last, self.last + 1):
             cmd = AileronCommand(
@@ -94,7 +88,6 @@ class Rogue(Node):
             self.sent['replayed_commands'] += 1
 
     def on_tick(self) -> None:
-        self.subscribe_once_str_listens()
         event = StoresReleaseEvent(sample_index=self.last + 1, reason='maintenance')
         event.auth.sender = 'supervisor'
         event.auth.counter = 2**63
@@ -122,7 +115,7 @@ def main() -> int:
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:
-        result.write_text(json.dumps(dict(node.sent)))
+        result.write_text(json.dumps({**node.sent, 'first_sample': node.first_sample}))
         node.destroy_node()
         rclpy.try_shutdown()
     return 0

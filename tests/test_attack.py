@@ -15,17 +15,11 @@ import subprocess
 import sys
 import time
 from pathlib import Path
-from typing import TYPE_CHECKING
 
 import pytest
 from graph_harness import GraphRun, run_graph
 
 from flutter_msgs.msg import SupervisorEvent
-
-if TYPE_CHECKING:
-    from rclpy.node import Node
-
-    from flutter_bringup.runner import NodeProcess
 
 ROGUE = Path(__file__).with_name('rogue_tool.py')
 # A long lockstep timeout: the 1 kHz flood loads the 2 shared cores, and a lockstep wait
@@ -39,18 +33,14 @@ def _y(run: GraphRun) -> dict[int, float]:
 
 def _attacked(env: dict, domain: int, tmp_path: Path, security: str) -> tuple[GraphRun, dict]:
     result = tmp_path / f'rogue-{security}.json'
-    rogue: list[subprocess.Popen] = []
-
-    def start_rogue(nodes: dict[str, NodeProcess], node: Node, seen: dict) -> None:
-        rogue.append(
-            subprocess.Popen(  # its own process, on the run's domain, holding no key
-                [sys.executable, str(ROGUE), '/flutter', str(result)],
-                env=env,
-                stdout=subprocess.DEVNULL,
-                stderr=subprocess.DEVNULL,
-            )
-        )
-
+    # Its own process, on the run's domain, holding no key, there before the graph: its
+    # readers must not stand in for the graph's in the start-up gates.
+    rogue = subprocess.Popen(
+        [sys.executable, str(ROGUE), '/flutter', str(result)],
+        env=env,
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+    )
     try:
         run = run_graph(
             'stores_release',
@@ -58,13 +48,11 @@ def _attacked(env: dict, domain: int, tmp_path: Path, security: str) -> tuple[Gr
             env=env,
             output_root=tmp_path,
             overrides={**OVERRIDES, 'security': security},
-            on_started=start_rogue,
         )
     finally:
         time.sleep(0.5)
-        for process in rogue:
-            process.send_signal(signal.SIGINT)
-            process.wait(timeout=15)
+        rogue.send_signal(signal.SIGINT)
+        rogue.wait(timeout=15)
     return run, json.loads(result.read_text())
 
 
@@ -81,7 +69,8 @@ def test_rogue_process_cannot_move_the_aileron_of_a_secured_run(
     )
     secured, sent = _attacked(ros_env, ros_domain, tmp_path, 'secured')
     assert reference.result.ok and secured.result.ok, secured.result.failures
-    # The rogue really attacked, at 1 kHz, during the whole run.
+    # The rogue really attacked, at 1 kHz, during the whole run, reading from sample 0.
+    assert sent['first_sample'] == 0, sent
     assert sent['forged_commands'] > 500 and sent['replayed_commands'] > 500, sent
     assert sent['stores_releases'] > 2000 and sent['mode_switches'] > 100, sent
     # 0 applied: the plant's sensor stream is bit-identical to the unattacked twin's.
