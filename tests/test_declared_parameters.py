@@ -24,7 +24,11 @@ if TYPE_CHECKING:
     from rclpy.node import Node
 
 #: Declared by the nodes after their first ROS call, and set by the runner (RUNNER_SET).
-_AFTER_ROS = {param for (_node, param) in RUNNER_SET if param == 'expected_readers'}
+_AFTER_ROS = {
+    param
+    for (_node, param) in RUNNER_SET
+    if param in {'expected_readers', 'expected_reader_nodes'}  # the start-up gates'
+}
 _NODES = sorted(
     {(n.package, n.executable) for n in load_scenario(find_scenario('stores_release')).nodes}
 )
