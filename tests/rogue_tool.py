@@ -82,7 +82,11 @@ class Rogue(Node):
             self.sent['replayed_commands'] += 1
 
     def on_command(self, msg: AileronCommand) -> None:
-        if msg.auth.sender == 'str' and list(msg.auth.tag) != FORGED_TAG:
+        # Only the STR's new commands: this node also receives its own replays (same tag,
+        # old counter), and replaying those again would feed back into a storm far above
+        # the attack's rate that starves the graph's CPU rather than testing its checks.
+        new = msg.auth.counter > (self.captured[-1].auth.counter if self.captured else 0)
+        if msg.auth.sender == 'str' and list(msg.auth.tag) != FORGED_TAG and new:
             self.captured.append(msg)
             self.command.publish(msg)  # a duplicate, at once
             self.sent['replayed_commands'] += 1

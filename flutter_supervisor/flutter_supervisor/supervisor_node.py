@@ -72,6 +72,10 @@ __all__ = ['SupervisorNode', 'main']
 
 #: Period of the intrusion watch's look at the graph [s] (wall clock): within one second.
 INTRUSION_PERIOD_S = 0.25
+#: Wall time after which an unanswered mode-switch request is sent again [s]. A flood of
+#: requests on the STR's service (a rogue's, docs/security.md) can push ours out of the
+#: service's queue; the status stays held for the switch, so without a resend lockstep stalls.
+MODE_REQUEST_RETRY_S = 0.5
 
 
 class SupervisorNode(LoggedParameterChanges, Node):
@@ -154,6 +158,8 @@ class SupervisorNode(LoggedParameterChanges, Node):
         self._stores_released = False
         self._str_mode: int | None = None
         self._mode_request_pending = False
+        self._mode_request_sent = 0.0  # time.monotonic() of the last request
+        self._mode_future = None  # the request whose answer counts (a resend supersedes)
         self._mode_switched = False
         self._health = Health.OK
         self._lost = False
@@ -390,19 +396,30 @@ class SupervisorNode(LoggedParameterChanges, Node):
         if (
             self._switch_sample is None
             or self._mode_switched
-            or self._mode_request_pending
             or self._str_mode != AileronCommand.MODE_FIXED_GAIN
             or not self._mode_client.service_is_ready()
         ):
             return
+        if self._mode_request_pending:
+            if time.monotonic() - self._mode_request_sent < MODE_REQUEST_RETRY_S:
+                return
+            # The same switch again (idempotent for the STR), under a new counter.
+            self.get_logger().warning(
+                f'mode switch unanswered after {MODE_REQUEST_RETRY_S:g} s: sending it again',
+                throttle_duration_sec=5.0,
+            )
         self._mode_request_pending = True
+        self._mode_request_sent = time.monotonic()
         request = SetControllerMode.Request(
             mode=AileronCommand.MODE_ADAPTIVE, effective_sample=self._switch_sample
         )
         future = self._mode_client.call_async(self._auth.sign(SET_CONTROLLER_MODE_SERVICE, request))
+        self._mode_future = future
         future.add_done_callback(self._on_mode_switched)
 
     def _on_mode_switched(self, future) -> None:
+        if future is not self._mode_future or self._mode_switched:
+            return  # a superseded request (its resend's answer counts), or already settled
         self._mode_request_pending = False
         response = future.result()
         if response is None or not response.success:
