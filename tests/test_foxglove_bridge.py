@@ -79,7 +79,13 @@ def live_run(tmp_path_factory: pytest.TempPathFactory) -> LiveRun:
     """One lockstep run watched and steered by the client."""
     work = tmp_path_factory.mktemp('live')
     env = isolated_env(next_domain_id())
-    scenario = load_scenario(find_scenario('stores_release'), overrides={'duration': DURATION_S})
+    # Unsecured: the client steers the run through the bridge, and a secured STR refuses
+    # parameter changes and unsigned mode switches (docs/security.md; Foxglove's protocol
+    # authenticates nobody, so the bridge must not sign for its clients).
+    scenario = load_scenario(
+        find_scenario('stores_release'),
+        overrides={'duration': DURATION_S, 'security': 'unsecured'},
+    )
     port = _free_port()
     out = work / 'client.json'
     clients: list[subprocess.Popen[bytes]] = []
