@@ -41,6 +41,7 @@ _BASE: dict[str, tuple[str, int]] = {
 }
 _HEADER = 4  # CDR encapsulation header; alignment is relative to the bytes after it
 _LITTLE_ENDIAN = (0x00, 0x01)
+_MAX_PADDING = 3  # a CDR message may end in padding to its 4-byte alignment
 
 
 class _UnsupportedLayoutError(Exception):
@@ -66,6 +67,9 @@ class _Layout:
             if offset + 4 > len(self.raw):
                 raise _UnsupportedLayoutError('truncated')
             (length,) = struct.unpack_from('<I', self.raw, offset)
+            end = offset + 4 + length - 1  # the NUL terminator, which the length includes
+            if length == 0 or end >= len(self.raw) or self.raw[end] != 0:
+                raise _UnsupportedLayoutError('string without terminator')
             self.string_lengths.append((offset, length))
             self.pos += 4 + length
             return
@@ -103,18 +107,25 @@ def _dtype(store: Typestore, typename: str, first: bytes) -> tuple[np.dtype, lis
         _walk(store, typename, '', layout)
     except _UnsupportedLayoutError:
         return None
-    if _HEADER + layout.pos > len(first):
+    end = _HEADER + layout.pos
+    # Trailing bytes beyond the alignment padding (3 at most) mean a damaged payload: rosbags'
+    # deserialiser refuses it, and so must the fast path (found by fuzz/fuzz_cdr.py).
+    if not end <= len(first) <= end + _MAX_PADDING:
         return None
     names, formats, offsets = [], [], []
     for name, (fmt, offset, count) in layout.fields.items():
         names.append(name)
         formats.append((fmt, (count,)) if count > 1 else fmt)
         offsets.append(offset)
-    # The string lengths and the encapsulation header must be the same in every message.
-    for k, (offset, _length) in enumerate(layout.string_lengths):
+    # The string lengths, their terminators and the encapsulation header must be the same in
+    # every message.
+    for k, (offset, length) in enumerate(layout.string_lengths):
         names.append(f'__strlen{k}')
         formats.append('<u4')
         offsets.append(offset)
+        names.append(f'__strend{k}')  # the terminator: 0 in every message, as in the first
+        formats.append('u1')
+        offsets.append(offset + 4 + length - 1)
     names.append('__encapsulation')
     formats.append('<u2')
     offsets.append(0)

@@ -228,8 +228,14 @@ def _columns(store: Typestore, typename: str, raws: list[bytes]) -> dict[str, ND
             elif hasattr(value, '__dataclass_fields__'):
                 flatten(value, f'{prefix}{name}.')
 
-    for raw in raws:
-        flatten(store.deserialize_cdr(raw, typename), '')
+    for row, raw in enumerate(raws):
+        try:
+            message = store.deserialize_cdr(raw, typename)
+        except SerdeError as error:  # a corrupted payload: the bag is damaged
+            raise AnalysisError(
+                f'message {row} of {typename} cannot be decoded: {error}'
+            ) from error
+        flatten(message, '')
     return {k: np.array(v) for k, v in out.items()}
 
 
