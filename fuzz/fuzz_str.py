@@ -109,6 +109,9 @@ class Loop:
         self.str = SelfTuningRegulator(config, mode=mode)
         self.plant = self._new_plant()
         self.safeguarded = config.health is not None
+        # A true signal beyond the gate's range is implausible by configuration: the STR
+        # cannot recover from it, and a wing that far out has failed. Restart the plant first.
+        self.restart_g = min(_PLANT_RESTART_G, 0.5 * config.y_limit)
         self.last_step = None
 
     def _new_plant(self) -> ReducedOrderPlant:
@@ -122,7 +125,7 @@ class Loop:
     def sample(self, y_sensor: float | None = None) -> None:
         """One sample: the plant's y (or ``y_sensor`` in its place) -> STR -> plant."""
         y_true = self.plant.output
-        if abs(y_true) > _PLANT_RESTART_G or not math.isfinite(y_true):
+        if abs(y_true) > self.restart_g or not math.isfinite(y_true):
             self.plant = self._new_plant()
             self.tally.plant_restarts += 1
             y_true = self.plant.output

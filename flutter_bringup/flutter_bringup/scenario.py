@@ -250,19 +250,27 @@ def load_scenario(path: Path, *, overrides: dict[str, Any] | None = None) -> Sce
         and why.
     """
     try:
-        raw = yaml.safe_load(path.read_text())
-    except yaml.YAMLError as error:
+        text = path.read_text(encoding='utf-8')
+    except (OSError, UnicodeDecodeError) as error:
+        raise ScenarioError(f'{path}: cannot read the file: {error}') from error
+    try:
+        raw = yaml.safe_load(text)
+    except (yaml.YAMLError, ValueError) as error:  # ValueError: e.g. a date 2001-13-45
         raise ScenarioError(f'{path}: not valid YAML: {error}') from error
     if not isinstance(raw, dict) or not isinstance(raw.get('nodes'), dict):
         raise ScenarioError(f'{path}: needs a mapping with a "nodes" mapping')
     _unknown(str(path), raw, _TOP_LEVEL)
     overrides = dict(overrides or {})
     _apply_overrides(path, raw, overrides)
-    settings = _run_settings(path, raw)
-    overridden = {key for key in overrides if '.' in key}
-    nodes = [
-        _node(path, str(name), spec, settings, overridden) for name, spec in raw['nodes'].items()
-    ]
+    try:
+        settings = _run_settings(path, raw)
+        overridden = {key for key in overrides if '.' in key}
+        nodes = [
+            _node(path, str(name), spec, settings, overridden)
+            for name, spec in raw['nodes'].items()
+        ]
+    except OverflowError as error:  # an integer beyond float range (1e400), found by fuzzing
+        raise ScenarioError(f'{path}: a number is too large: {error}') from error
     if not any(n.name == 'plant' for n in nodes):
         raise ScenarioError(f'{path}: the graph needs a node called "plant"')
     return Scenario(
