@@ -9,11 +9,13 @@ leaves the others intact, which is what "keeps every intact message" is checked 
 
 from __future__ import annotations
 
+import contextlib
 import io
 import shutil
 from pathlib import Path
 from typing import NamedTuple
 
+from mcap.exceptions import EndOfFile
 from mcap.reader import make_reader
 from mcap.records import Channel, Chunk, Message
 from mcap.stream_reader import StreamReader
@@ -107,10 +109,13 @@ def _chunks(mcap: Path) -> tuple[tuple[int, tuple[BagMessage, ...]], ...]:
             elif isinstance(record, Chunk):
                 inner = StreamReader(io.BytesIO(record.data), skip_magic=True).records
                 messages = []
-                for r in inner:
-                    if isinstance(r, Channel):
-                        topics[r.id] = r.topic
-                    elif isinstance(r, Message):
-                        messages.append(BagMessage(topics[r.channel_id], r.log_time, bytes(r.data)))
+                with contextlib.suppress(EndOfFile):  # a chunk's records end without a footer
+                    for r in inner:
+                        if isinstance(r, Channel):
+                            topics[r.id] = r.topic
+                        elif isinstance(r, Message):
+                            messages.append(
+                                BagMessage(topics[r.channel_id], r.log_time, bytes(r.data))
+                            )
                 out.append((stream.tell(), tuple(messages)))
     return tuple(out)

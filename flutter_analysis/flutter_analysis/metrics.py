@@ -602,6 +602,10 @@ def _settling_events(data: RunData) -> list[tuple[str, int]]:
         out.append(('STR adaptive from start', int(first_answered[0])))
     for e in data.events:
         row = data.row(e.sample)
+        if not 0 <= row < data.n:
+            # A release event for a sample the bag does not hold (a truncated recording
+            # keeps the event, not the samples after it; found by fuzz/fuzz_bagtools.py).
+            continue
         if e.kind == 'mode_switch' and data.mode[row] == ADAPTIVE:
             out.append(('STR switched to adaptive', row))
         elif e.kind == 'stores_release':

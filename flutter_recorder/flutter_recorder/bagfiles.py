@@ -46,7 +46,8 @@ def locate(path: Path | str) -> BagFiles:
             info = yaml.safe_load(meta.read_text(encoding='utf-8'))
             files = info['rosbag2_bagfile_information']['relative_file_paths']
             storage = folder / Path(files[0]).name
-        except (yaml.YAMLError, KeyError, TypeError, IndexError, OSError):
+        except (yaml.YAMLError, KeyError, TypeError, IndexError, OSError, UnicodeDecodeError):
+            # UnicodeDecodeError: a damaged metadata.yaml (one flipped byte; found by fuzzing)
             storage = None
         if storage is not None and storage.is_file():
             return BagFiles(folder, storage, meta)
