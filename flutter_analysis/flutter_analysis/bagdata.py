@@ -26,6 +26,7 @@ from rosbags.rosbag2 import ReaderError
 from rosbags.serde import SerdeError
 
 from flutter_core.str_parameters import MODE_NAMES as PARAMETER_MODE_NAMES
+from flutter_recorder.bagfiles import LENGTH_ERRORS
 from flutter_recorder.loss import SequenceGap
 from flutter_recorder.typestore import build_typestore
 
@@ -259,7 +260,15 @@ def _read(
             events = {
                 t: [bag_store.deserialize_cdr(r, t) for r in raws[t]] for t in (RELEASE, SUPERVISOR)
             }
-    except (AnyReaderError, ReaderError, SerdeError, OSError, ValueError, KeyError) as error:
+    except (
+        AnyReaderError,
+        ReaderError,
+        SerdeError,
+        OSError,
+        ValueError,
+        KeyError,
+        *LENGTH_ERRORS,
+    ) as error:
         hint = ''
         if not (bag_dir / 'metadata.yaml').is_file():
             hint = ' (no metadata.yaml: if the recorder was killed, run bag_recover first)'

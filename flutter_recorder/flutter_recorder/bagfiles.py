@@ -10,10 +10,13 @@ import yaml
 from .errors import BagNotFoundError, InvalidBagError
 from .metadata import METADATA_FILE
 
-__all__ = ['ORIGINAL_SUFFIX', 'BagFiles', 'locate']
+__all__ = ['LENGTH_ERRORS', 'ORIGINAL_SUFFIX', 'BagFiles', 'locate']
 
 #: Suffix of the untouched original MCAP file kept by the recover command.
 ORIGINAL_SUFFIX = '.orig'
+#: What rosbags' MCAP reader raises on a damaged length field: it allocates what the field says
+#: (one 0xff byte in 1 % of a bag's positions: OverflowError or MemoryError; found by fuzzing).
+LENGTH_ERRORS: tuple[type[Exception], ...] = (OverflowError, MemoryError)
 
 
 class BagFiles(NamedTuple):

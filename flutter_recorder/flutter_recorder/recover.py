@@ -30,7 +30,7 @@ from mcap.stream_reader import StreamReader
 from rosbags.rosbag2 import Reader, ReaderError
 from rosbags.rosbag2.metadata import parse_qos
 
-from .bagfiles import ORIGINAL_SUFFIX, locate
+from .bagfiles import LENGTH_ERRORS, ORIGINAL_SUFFIX, locate
 from .errors import InvalidBagError, RecorderError, RecoveryError
 from .loss import LossReport
 from .metadata import METADATA_FILE
@@ -44,7 +44,15 @@ if TYPE_CHECKING:
 __all__ = ['RecoveryResult', 'is_healthy', 'main', 'recover_bag']
 
 _SENSOR_TYPE = 'flutter_msgs/msg/ModalSensorSample'
-_READ_ERRORS = (McapError, struct.error, ValueError, EOFError, UnicodeDecodeError, KeyError)
+_READ_ERRORS = (
+    McapError,
+    struct.error,
+    ValueError,
+    EOFError,
+    UnicodeDecodeError,
+    KeyError,
+    *LENGTH_ERRORS,
+)
 
 
 @dataclass
@@ -90,7 +98,7 @@ def is_healthy(folder: Path | str) -> bool:
     try:
         with Reader(Path(folder)) as reader:
             return reader.message_count >= 0
-    except (ReaderError, OSError, ValueError, KeyError, struct.error):
+    except (ReaderError, OSError, ValueError, KeyError, struct.error, *LENGTH_ERRORS):
         return False
 
 
