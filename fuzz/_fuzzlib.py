@@ -112,7 +112,8 @@ def main(
 ) -> int:
     """Command line of a byte-level harness (see the module docstring)."""
     argv = list(sys.argv[1:] if argv is None else argv)
-    atheris_args = [a for a in argv if a.startswith('-atheris') or a.startswith('-max_')]
+    # libFuzzer's own flags (-atheris_runs=, -max_len=, -artifact_prefix=, ...) have one dash.
+    atheris_args = [a for a in argv if a.startswith('-') and not a.startswith('--')]
     parser = argparse.ArgumentParser(prog=f'fuzz_{name}.py')
     parser.add_argument('--runs', type=int, default=None, help='inputs to run')
     parser.add_argument('--plain', action='store_true', help='seeded mutations, no atheris')

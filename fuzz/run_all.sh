@@ -18,7 +18,7 @@ run() {
 }
 run str fuzz/fuzz_str.py --runs 1000000 --seed 1 --hypothesis 200
 run plant fuzz/fuzz_plant.py --runs 300000 --seed 1
-run cdr fuzz/fuzz_cdr.py --runs 200000
-run scenario fuzz/fuzz_scenario.py --runs 5000
-run bagtools fuzz/fuzz_bagtools.py --runs 600
+run cdr fuzz/fuzz_cdr.py --runs 200000 "-artifact_prefix=$logs/"
+run scenario fuzz/fuzz_scenario.py --runs 5000 "-artifact_prefix=$logs/"
+run bagtools fuzz/fuzz_bagtools.py --runs 600 "-artifact_prefix=$logs/"
 echo "[fuzz] logs in $logs"
