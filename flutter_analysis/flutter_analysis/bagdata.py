@@ -26,7 +26,7 @@ from rosbags.rosbag2 import ReaderError
 from rosbags.serde import SerdeError
 
 from flutter_core.str_parameters import MODE_NAMES as PARAMETER_MODE_NAMES
-from flutter_recorder.bagfiles import LENGTH_ERRORS
+from flutter_recorder.bagfiles import DAMAGED_FILE_ERRORS
 from flutter_recorder.loss import SequenceGap
 from flutter_recorder.typestore import build_typestore
 
@@ -267,7 +267,7 @@ def _read(
         OSError,
         ValueError,
         KeyError,
-        *LENGTH_ERRORS,
+        *DAMAGED_FILE_ERRORS,
     ) as error:
         hint = ''
         if not (bag_dir / 'metadata.yaml').is_file():

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import struct
 from pathlib import Path
 from typing import NamedTuple
 
@@ -10,13 +11,14 @@ import yaml
 from .errors import BagNotFoundError, InvalidBagError
 from .metadata import METADATA_FILE
 
-__all__ = ['LENGTH_ERRORS', 'ORIGINAL_SUFFIX', 'BagFiles', 'locate']
+__all__ = ['DAMAGED_FILE_ERRORS', 'ORIGINAL_SUFFIX', 'BagFiles', 'locate']
 
 #: Suffix of the untouched original MCAP file kept by the recover command.
 ORIGINAL_SUFFIX = '.orig'
-#: What rosbags' MCAP reader raises on a damaged length field: it allocates what the field says
-#: (one 0xff byte in 1 % of a bag's positions: OverflowError or MemoryError; found by fuzzing).
-LENGTH_ERRORS: tuple[type[Exception], ...] = (OverflowError, MemoryError)
+#: What rosbags' MCAP reader raises, beyond its own errors, on a damaged file: on a length field
+#: it allocates what the field says (OverflowError, MemoryError), and a record shorter than its
+#: fields is a struct.error. One 0xff byte at 1.2 % of a bag's positions (found by fuzzing).
+DAMAGED_FILE_ERRORS: tuple[type[Exception], ...] = (OverflowError, MemoryError, struct.error)
 
 
 class BagFiles(NamedTuple):

@@ -19,7 +19,7 @@ import yaml
 from rosbags.interfaces import ConnectionExtRosbag2
 from rosbags.rosbag2 import Reader, ReaderError
 
-from .bagfiles import LENGTH_ERRORS, locate
+from .bagfiles import DAMAGED_FILE_ERRORS, locate
 from .errors import InvalidBagError, RecorderError
 from .session import LOSS_KEY
 
@@ -104,7 +104,7 @@ def read_info(path: Path | str, *, rates: bool = True) -> BagInfo:
             ) or (files.storage.name,)
             distro = reader.ros_distro or ''
             custom = dict(getattr(metadata, 'custom', None) or {})
-    except (ReaderError, OSError, KeyError, ValueError, *LENGTH_ERRORS) as err:
+    except (ReaderError, OSError, KeyError, ValueError, *DAMAGED_FILE_ERRORS) as err:
         msg = f'cannot read bag {files.folder}: {err!r}'
         raise InvalidBagError(msg) from err
     size = sum((files.folder / name).stat().st_size for name in storage_files)

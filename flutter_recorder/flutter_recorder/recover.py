@@ -30,7 +30,7 @@ from mcap.stream_reader import StreamReader
 from rosbags.rosbag2 import Reader, ReaderError
 from rosbags.rosbag2.metadata import parse_qos
 
-from .bagfiles import LENGTH_ERRORS, ORIGINAL_SUFFIX, locate
+from .bagfiles import DAMAGED_FILE_ERRORS, ORIGINAL_SUFFIX, locate
 from .errors import InvalidBagError, RecorderError, RecoveryError
 from .loss import LossReport
 from .metadata import METADATA_FILE
@@ -51,7 +51,7 @@ _READ_ERRORS = (
     EOFError,
     UnicodeDecodeError,
     KeyError,
-    *LENGTH_ERRORS,
+    *DAMAGED_FILE_ERRORS,
 )
 
 
@@ -98,7 +98,7 @@ def is_healthy(folder: Path | str) -> bool:
     try:
         with Reader(Path(folder)) as reader:
             return reader.message_count >= 0
-    except (ReaderError, OSError, ValueError, KeyError, struct.error, *LENGTH_ERRORS):
+    except (ReaderError, OSError, ValueError, KeyError, struct.error, *DAMAGED_FILE_ERRORS):
         return False
 
 

@@ -34,10 +34,11 @@ def _sensor_bag(folder: Path) -> Path:
     return next(folder.glob('*.mcap'))
 
 
-@pytest.mark.parametrize('position', [13, 16])
+@pytest.mark.parametrize('position', [13, 16, 11209])
 def test_a_damaged_length_field_is_a_bag_error(tmp_path: Path, position: int) -> None:
     # 0xff in a record's length: rosbags allocated what it said (MemoryError at byte 13,
-    # OverflowError at byte 16, the header record's length) and bag_info ended in a traceback.
+    # OverflowError at byte 16, the header record's length; struct.error at 11209, in the
+    # summary) and bag_info ended in a traceback.
     bag = tmp_path / 'bag'
     mcap = _sensor_bag(bag)
     raw = bytearray(mcap.read_bytes())
