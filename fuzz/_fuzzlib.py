@@ -10,9 +10,11 @@ atheris, which is what the CI smoke tests use (atheris can start only once per p
 from __future__ import annotations
 
 import argparse
+import atexit
 import contextlib
 import inspect
 import random
+import shutil
 import sys
 import tempfile
 import time
@@ -130,6 +132,7 @@ def main(
     # The seeds are atheris's initial corpus, written to a temporary folder: coverage-guided
     # mutation then starts from real payloads, not from the empty input.
     corpus_dir = Path(tempfile.mkdtemp(prefix=f'fuzz_{name}_'))
+    atexit.register(shutil.rmtree, corpus_dir, ignore_errors=True)
     for k, data in enumerate(corpus):
         (corpus_dir / f'seed{k}').write_bytes(data)
     fuzz_argv = [f'fuzz_{name}.py', *atheris_args]

@@ -15,6 +15,7 @@ the bytes written there. ``python fuzz/fuzz_bagtools.py --runs N`` (atheris), ``
 
 from __future__ import annotations
 
+import atexit
 import contextlib
 import io
 import shutil
@@ -32,6 +33,7 @@ from flutter_analysis import cli as analyze_cli
 from flutter_recorder import info, recover
 
 _WORK = Path(tempfile.mkdtemp(prefix='fuzz_bagtools_'))
+atexit.register(shutil.rmtree, _WORK, ignore_errors=True)
 _PRISTINE: ChunkedBag | None = None
 #: Recoveries checked, and intact messages found in them: the check must not be vacuous.
 STATS: Counter[str] = Counter()

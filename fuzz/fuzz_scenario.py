@@ -11,7 +11,9 @@ another exception; a returned scenario has a finite positive duration and an int
 
 from __future__ import annotations
 
+import atexit
 import math
+import shutil
 import sys
 import tempfile
 from pathlib import Path
@@ -27,6 +29,7 @@ from flutter_bringup.scenario import Scenario, ScenarioError, find_scenario, loa
 
 SCENARIOS = ('constant_speed', 'speed_ramp', 'stores_release', 'full_order_constant')
 _DIR = Path(tempfile.mkdtemp(prefix='fuzz_scenario_'))
+atexit.register(shutil.rmtree, _DIR, ignore_errors=True)
 _FILE = _DIR / 'fuzzed.yaml'
 #: Override keys the second path picks from (run settings and real node parameters).
 KEYS = (
