@@ -26,6 +26,7 @@ from rosbags.rosbag2 import ReaderError
 from rosbags.serde import SerdeError
 
 from flutter_core.str_parameters import MODE_NAMES as PARAMETER_MODE_NAMES
+from flutter_recorder.bagfiles import DAMAGED_FILE_ERRORS
 from flutter_recorder.loss import SequenceGap
 from flutter_recorder.typestore import build_typestore
 
@@ -228,8 +229,14 @@ def _columns(store: Typestore, typename: str, raws: list[bytes]) -> dict[str, ND
             elif hasattr(value, '__dataclass_fields__'):
                 flatten(value, f'{prefix}{name}.')
 
-    for raw in raws:
-        flatten(store.deserialize_cdr(raw, typename), '')
+    for row, raw in enumerate(raws):
+        try:
+            message = store.deserialize_cdr(raw, typename)
+        except SerdeError as error:  # a corrupted payload: the bag is damaged
+            raise AnalysisError(
+                f'message {row} of {typename} cannot be decoded: {error}'
+            ) from error
+        flatten(message, '')
     return {k: np.array(v) for k, v in out.items()}
 
 
@@ -253,7 +260,15 @@ def _read(
             events = {
                 t: [bag_store.deserialize_cdr(r, t) for r in raws[t]] for t in (RELEASE, SUPERVISOR)
             }
-    except (AnyReaderError, ReaderError, SerdeError, OSError, ValueError, KeyError) as error:
+    except (
+        AnyReaderError,
+        ReaderError,
+        SerdeError,
+        OSError,
+        ValueError,
+        KeyError,
+        *DAMAGED_FILE_ERRORS,
+    ) as error:
         hint = ''
         if not (bag_dir / 'metadata.yaml').is_file():
             hint = ' (no metadata.yaml: if the recorder was killed, run bag_recover first)'

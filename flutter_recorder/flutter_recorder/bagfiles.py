@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import struct
 from pathlib import Path
 from typing import NamedTuple
 
@@ -10,10 +11,14 @@ import yaml
 from .errors import BagNotFoundError, InvalidBagError
 from .metadata import METADATA_FILE
 
-__all__ = ['ORIGINAL_SUFFIX', 'BagFiles', 'locate']
+__all__ = ['DAMAGED_FILE_ERRORS', 'ORIGINAL_SUFFIX', 'BagFiles', 'locate']
 
 #: Suffix of the untouched original MCAP file kept by the recover command.
 ORIGINAL_SUFFIX = '.orig'
+#: What rosbags' MCAP reader raises, beyond its own errors, on a damaged file: on a length field
+#: it allocates what the field says (OverflowError, MemoryError), and a record shorter than its
+#: fields is a struct.error. One 0xff byte at 1.2 % of a bag's positions (found by fuzzing).
+DAMAGED_FILE_ERRORS: tuple[type[Exception], ...] = (OverflowError, MemoryError, struct.error)
 
 
 class BagFiles(NamedTuple):
@@ -46,7 +51,8 @@ def locate(path: Path | str) -> BagFiles:
             info = yaml.safe_load(meta.read_text(encoding='utf-8'))
             files = info['rosbag2_bagfile_information']['relative_file_paths']
             storage = folder / Path(files[0]).name
-        except (yaml.YAMLError, KeyError, TypeError, IndexError, OSError):
+        except (yaml.YAMLError, KeyError, TypeError, IndexError, OSError, UnicodeDecodeError):
+            # UnicodeDecodeError: a damaged metadata.yaml (one flipped byte; found by fuzzing)
             storage = None
         if storage is not None and storage.is_file():
             return BagFiles(folder, storage, meta)
