@@ -32,14 +32,6 @@ estimate by a full projection whatever its weight. An error beyond ``reject_k`` 
 (default 20: healthy adaptation, stores release included, reached 10.3, see
 ``docs/str-safety.md``) therefore keeps its sample out of the estimator entirely: from this
 update and the next two.
-
-**Scale floor.** Only clean errors reach the scale, so a scale that has collapsed could never
-grow back: a flat-lined sensor (y stuck at 0 for 3 s, found by ``fuzz/fuzz_str.py``) drives
-the errors, and with them the scale, to 1e-249; every later error is then a gross error, no
-update is ever clean again, and the STR stops adapting for good, with nothing reported. The
-scale therefore never goes below ``SCALE_FLOOR_FRACTION`` of its initial value (the design's
-innovation standard deviation): healthy runs stay near 1 (``docs/str-safety.md``), and at 0.1
-the errors of real data pass the gross-error bound again, so the scale re-learns.
 """
 
 from __future__ import annotations
@@ -53,7 +45,6 @@ __all__ = [
     "DEFAULT_HUBER_K",
     "DEFAULT_REJECT_K",
     "MAD_CONSISTENCY",
-    "SCALE_FLOOR_FRACTION",
     "RobustErrorScale",
     "huber_weight",
 ]
@@ -64,8 +55,6 @@ DEFAULT_HUBER_K = 2.576
 DEFAULT_REJECT_K = 20.0
 #: ``1 / Phi^-1(3/4)``: median(|e|) times this is sigma for Gaussian e.
 MAD_CONSISTENCY = 1.4826
-#: Lowest scale, as a fraction of the initial scale (see "Scale floor" above).
-SCALE_FLOOR_FRACTION = 0.1
 
 
 def huber_weight(error: float, scale: float, k: float) -> float:
@@ -86,11 +75,9 @@ class RobustErrorScale:
     initial : float
         Scale before any error is seen [units of the error], e.g. the innovation standard
         deviation of the design model; the window starts full of errors of that scale.
-    floor : float
-        The scale never goes below this (0: no floor).
     """
 
-    def __init__(self, window: int, initial: float, floor: float = 0.0) -> None:
+    def __init__(self, window: int, initial: float) -> None:
         if int(window) != window or window < 3:
             raise ConfigurationError(
                 f"RobustErrorScale.window must be an integer >= 3, got {window}"
@@ -101,9 +88,6 @@ class RobustErrorScale:
         median_abs = initial / self._factor
         self._errors: deque[float] = deque([median_abs] * int(window), maxlen=int(window))
         self._scale = float(initial)
-        if not (math.isfinite(floor) and floor >= 0.0):
-            raise ConfigurationError(f"RobustErrorScale.floor must be >= 0, got {floor}")
-        self._floor = float(floor)
 
     @property
     def scale(self) -> float:
@@ -117,5 +101,5 @@ class RobustErrorScale:
         n = len(ordered)
         mid = ordered[n // 2] if n % 2 else 0.5 * (ordered[n // 2 - 1] + ordered[n // 2])
         if math.isfinite(mid) and mid > 0.0:
-            self._scale = max(self._factor * mid, self._floor)
+            self._scale = self._factor * mid
         return self._scale

@@ -44,13 +44,7 @@ from .models import (
 )
 from .plausibility import GateVerdict, PlausibilityGate
 from .rls import RecursiveLeastSquares
-from .robust import (
-    DEFAULT_HUBER_K,
-    DEFAULT_REJECT_K,
-    SCALE_FLOOR_FRACTION,
-    RobustErrorScale,
-    huber_weight,
-)
+from .robust import DEFAULT_HUBER_K, DEFAULT_REJECT_K, RobustErrorScale, huber_weight
 from .str_health import HealthLimits, HealthMonitor, HealthReason, implied_pole_radius
 
 __all__ = [
@@ -393,11 +387,6 @@ class StrState(NamedTuple):
     release_step: int | None
 
 
-def _floor(config: StrConfig) -> float:
-    """The robust scale's floor: a collapsed scale would end adaptation (:mod:`.robust`)."""
-    return SCALE_FLOOR_FRACTION * config.error_scale0
-
-
 def _tuple4(v: NDArray[np.float64]) -> tuple[float, float, float, float]:
     return (float(v[0]), float(v[1]), float(v[2]), float(v[3]))
 
@@ -440,7 +429,7 @@ class SelfTuningRegulator:
             y_limit=config.y_limit, rate_limit=config.rate_limit, dt=config.dt
         )
         self._tainted = 0  # coming steps whose regressor holds a substituted sample
-        self._scale = RobustErrorScale(config.scale_window, config.error_scale0, _floor(config))
+        self._scale = RobustErrorScale(config.scale_window, config.error_scale0)
         self._health = None if config.health is None else HealthMonitor(config.health, self._theta0)
 
     # -- properties -------------------------------------------------------------------------
@@ -552,7 +541,7 @@ class SelfTuningRegulator:
         self._p0 = p0
         self._gate.set_limits(y_limit=config.y_limit, rate_limit=config.rate_limit, dt=config.dt)
         if config.scale_window != old.scale_window:
-            self._scale = RobustErrorScale(config.scale_window, self._scale.scale, _floor(config))
+            self._scale = RobustErrorScale(config.scale_window, self._scale.scale)
         if config.health != old.health or config.theta0 != old.theta0:
             # New bounds or a new design: the monitor starts over from the new theta~_0.
             self._health = (

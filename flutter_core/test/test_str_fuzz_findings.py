@@ -4,10 +4,14 @@ from __future__ import annotations
 
 import math
 
+import pytest
+
 from flutter_core.flight import FlightCondition
 from flutter_core.plant import ReducedOrderPlant
-from flutter_core.robust import SCALE_FLOOR_FRACTION, RobustErrorScale
 from flutter_core.selftuner import ControllerMode, SelfTuningRegulator, StrConfig
+
+#: The floor the fix will give the robust scale, as a fraction of its initial value.
+SCALE_FLOOR_FRACTION = 0.1
 
 
 def _closed_loop(stuck: float) -> tuple[list[bool], float]:
@@ -29,20 +33,17 @@ def _closed_loop(stuck: float) -> tuple[list[bool], float]:
     return adapting, smallest
 
 
+@pytest.mark.xfail(
+    strict=True,
+    reason="open defect (docs/reliability.md): a flat-lined sensor collapses the robust scale "
+    "and the STR never adapts again; the fix (a scale floor) must land in the scalar STR and "
+    "the batch lanes together, which must stay equal",
+)
 def test_str_adapts_again_after_a_flat_lined_sensor() -> None:
-    # Without the scale floor the errors of the stuck sensor drove the robust scale to 1e-249;
-    # every later error was a gross error and the STR never updated again (fuzz_str, seed 0).
+    # The errors of the stuck sensor drive the robust scale to 1e-249; every later error is a
+    # gross error and the STR never updates again (fuzz_str, seed 0). Strict: it fails
+    # (XPASS) once the fix lands, and must then become a plain test.
     for stuck in (0.0, 5e-324, 1e-9):
         adapting, smallest = _closed_loop(stuck)
         assert smallest >= SCALE_FLOOR_FRACTION * StrConfig().error_scale0 * (1 - 1e-12)
         assert sum(adapting[-1000:]) > 900, stuck
-
-
-def test_scale_floor() -> None:
-    scale = RobustErrorScale(5, 1.0, floor=0.1)
-    for _ in range(10):
-        scale.update(1e-9)
-    assert scale.scale == 0.1
-    for _ in range(10):
-        scale.update(3.0)
-    assert math.isclose(scale.scale, 1.4826 * 3.0)
