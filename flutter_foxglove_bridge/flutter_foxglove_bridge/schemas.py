@@ -90,9 +90,11 @@ class SchemaStore:
         names = (f'{srvtype}_Request', f'{srvtype}_Response')
         types = {}
         for text, full_name in zip((request, response), names, strict=True):
-            # rosbags files a name that is not pkg/msg/Name under pkg/srv/msg/Name: one type
-            # per definition, so it is filed back under the name ROS gives it.
-            (parsed,) = get_types_from_msg(text, full_name).values()
+            # Parsed under a pkg/msg/ name, so that a field of a relative type (the requests'
+            # `Authentication auth`) resolves to pkg/msg/Type as ROS resolves it; rosbags
+            # would look under pkg/srv/msg/. Filed back under the name ROS gives the type.
+            as_msg = f'{package}/msg/{full_name.rsplit("/", 1)[1]}'
+            (parsed,) = get_types_from_msg(text, as_msg).values()
             types[full_name] = parsed
         # Registered under their own names: re-registering the same definition is allowed.
         self._store.register({k: v for k, v in types.items() if k not in self._store.types})

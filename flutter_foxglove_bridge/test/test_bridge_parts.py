@@ -57,7 +57,11 @@ def test_a_client_value_takes_the_nodes_type() -> None:
 def test_service_schemas_come_from_the_installed_srv() -> None:
     text = SchemaStore().service('flutter_msgs/srv/SetControllerMode')
     assert text.request_name == 'flutter_msgs/srv/SetControllerMode_Request'
-    assert text.request.splitlines() == ['uint8 mode', 'uint64 effective_sample']
+    lines = text.request.splitlines()
+    auth = 'flutter_msgs/Authentication auth'
+    assert lines[:3] == ['uint8 mode', 'uint64 effective_sample', auth]
+    # The relative type of the .srv resolves to the message package, its text appended.
+    assert 'MSG: flutter_msgs/Authentication' in lines
     assert 'bool success' in text.response.splitlines()
 
 
