@@ -100,6 +100,7 @@ def run_graph(
     record: bool = False,
     on_started: Callable[[dict[str, NodeProcess], Node, dict[str, list[Any]]], None] | None = None,
     wall_timeout: float = 120.0,
+    keystore: Path | None = None,
 ) -> GraphRun:
     """Run a scenario to the end while observing it; ``on_started`` may act on the graph."""
     loaded = load_scenario(find_scenario(scenario), overrides=dict(overrides or {}))
@@ -140,6 +141,7 @@ def run_graph(
             on_started=(lambda nodes: on_started(nodes, node, messages)) if on_started else None,
             # The graph's writers wait for the observer too, so it sees every sample.
             extra_readers={spec.name: 1 for spec, _ in _WATCHED},
+            keystore=keystore,
         )
         _drain(messages, lock)
     finally:

@@ -46,7 +46,7 @@ from flutter_bringup.wiring import GATED_WRITERS, expected_reader_nodes, expecte
 from flutter_core.str_parameters import PUBLISHED_SAMPLE_RATE
 from flutter_node_common.authentication import IDENTITIES, KeystoreError, load_keys, write_keystore
 from flutter_node_common.graph import MODAL_SENSOR
-from flutter_node_common.message_auth import KEYSTORE_PARAMETER
+from flutter_node_common.message_auth import COUNTER_FLOOR_PARAMETER, KEYSTORE_PARAMETER
 from flutter_node_common.readers import (
     EXPECTED_READER_NODES,
     EXPECTED_READERS,
@@ -202,6 +202,7 @@ def node_parameters(
     started: set[str],
     extra_readers: Mapping[str, int] | None = None,
     keystore: Path | None = None,
+    counter_floor: int = -1,
 ) -> dict[str, Any]:
     """The node's parameters with the run-wide settings filled in.
 
@@ -230,6 +231,7 @@ def node_parameters(
             parameters.setdefault('actuator_limit', controller.parameters['actuator_limit'])
     if keystore is not None and spec.name in SECURED_NODES:
         parameters[KEYSTORE_PARAMETER] = str(keystore)
+        parameters[COUNTER_FLOOR_PARAMETER] = counter_floor
     if readers:
         parameters.setdefault(EXPECTED_READERS, format_expected_readers(readers))
     named = {t: n for t, n in expected_reader_nodes(scenario, spec.name, started).items() if n}
@@ -315,11 +317,18 @@ def _start(
     started: set[str],
     extra_readers: Mapping[str, int] | None,
     keystore: Path | None,
+    counter_floor: int,
 ) -> NodeProcess:
     params_file = run_dir / 'params' / f'{spec.name}.yaml'
     params_file.parent.mkdir(parents=True, exist_ok=True)
     parameters = node_parameters(
-        scenario, spec, bag_path, started=started, extra_readers=extra_readers, keystore=keystore
+        scenario,
+        spec,
+        bag_path,
+        started=started,
+        extra_readers=extra_readers,
+        keystore=keystore,
+        counter_floor=counter_floor,
     )
     params = {'/**': {'ros__parameters': parameters}}
     params_file.write_text(yaml.safe_dump(params, sort_keys=False))
@@ -415,6 +424,9 @@ def run_scenario(
     specs.sort(key=lambda s: (s.name != 'recorder', s.name == 'plant'))
     wall_timeout = wall_timeout or max(120.0, 10.0 * scenario.duration)
     started = time.monotonic()
+    # Before any signer exists (their counters start at the wall clock [us]): every counter
+    # of an earlier run is below it, so a replay of it is refused from the first message on.
+    counter_floor = time.time_ns() // 1000
     nodes: dict[str, NodeProcess] = {}
     failures: list[str] = []
     try:
@@ -428,6 +440,7 @@ def run_scenario(
                 started={s.name for s in specs},
                 extra_readers=extra_readers,
                 keystore=keystore,
+                counter_floor=counter_floor,
             )
             if echo:
                 print(

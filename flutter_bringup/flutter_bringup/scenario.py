@@ -20,7 +20,7 @@ import yaml
 from ament_index_python.packages import PackageNotFoundError, get_package_share_directory
 
 from flutter_bringup.declared import ParameterCheckError, check_parameters
-from flutter_node_common.message_auth import KEYSTORE_PARAMETER
+from flutter_node_common.message_auth import COUNTER_FLOOR_PARAMETER, KEYSTORE_PARAMETER
 from flutter_node_common.readers import EXPECTED_READER_NODES, EXPECTED_READERS
 
 __all__ = [
@@ -64,6 +64,7 @@ RUNNER_SET: dict[tuple[str, str], str] = {
     ('recorder', 'bag_path'): 'the run folder (<run>/bag)',
     ('str', 'sample_rate'): 'plant.sample_rate (the STR runs at the plant\'s rate)',
     (_ANY_NODE, KEYSTORE_PARAMETER): 'the run setting "security" (--unsecured, --keystore)',
+    (_ANY_NODE, COUNTER_FLOOR_PARAMETER): 'the run\'s start time (secured runs)',
 }
 
 

@@ -148,6 +148,10 @@ class Verifier:
 
     channel: str
     keys: Mapping[str, bytes]
+    #: Counters at or below it are refused before any message is accepted: the run's start
+    #: [us]. Without it the first message of a sender was taken whatever its counter, so a
+    #: message recorded in an earlier run with the same keys was accepted at sample 0.
+    floor: int = -1
     accepted: int = 0
     refused: Counter[tuple[Refusal, str]] = field(default_factory=Counter)
     _last: dict[str, int] = field(default_factory=dict)
@@ -176,7 +180,7 @@ class Verifier:
         if not hmac.compare_digest(expected, bytes(tag)):
             return Refusal.BAD_TAG
         # After the tag: an attacker cannot move the window with forged counters.
-        if counter <= self._last.get(sender, -1):
+        if counter <= self._last.get(sender, self.floor):
             return Refusal.REPLAY
         return None
 

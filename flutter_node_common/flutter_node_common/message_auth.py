@@ -28,9 +28,17 @@ if TYPE_CHECKING:
 
     from rclpy.node import Node
 
-__all__ = ['KEYSTORE_PARAMETER', 'ControlAuth', 'content_of', 'declare_keystore']
+__all__ = [
+    'COUNTER_FLOOR_PARAMETER',
+    'KEYSTORE_PARAMETER',
+    'ControlAuth',
+    'content_of',
+    'declare_counter_floor',
+    'declare_keystore',
+]
 
 KEYSTORE_PARAMETER = 'keystore'
+COUNTER_FLOOR_PARAMETER = 'auth_counter_floor'
 _AUTH_FIELD = 'auth'
 
 
@@ -70,6 +78,21 @@ def declare_keystore(node: Node) -> Path | None:
     return Path(value) if value else None
 
 
+def declare_counter_floor(node: Node) -> int:
+    """Declare the read-only counter floor (the runner sets the run's start time)."""
+    return int(
+        declare(
+            node,
+            COUNTER_FLOOR_PARAMETER,
+            -1,
+            'Counters at or below this are refused as replays from the first message on [us]; '
+            'the runner sets the run\'s start time, so messages recorded in an earlier run with '
+            'the same keystore are refused; -1 = no floor',
+            read_only=True,
+        )
+    )
+
+
 class ControlAuth:
     """One node's signer and its verifiers, one per channel it receives.
 
@@ -78,7 +101,14 @@ class ControlAuth:
     :class:`~flutter_node_common.authentication.KeystoreError` for a missing or too open key.
     """
 
-    def __init__(self, identity: str, keystore: Path | None, receives: Iterable[str]) -> None:
+    def __init__(
+        self,
+        identity: str,
+        keystore: Path | None,
+        receives: Iterable[str],
+        *,
+        counter_floor: int = -1,
+    ) -> None:
         self.identity = identity
         self.secured = keystore is not None
         receives = tuple(receives)
@@ -91,7 +121,7 @@ class ControlAuth:
         self._signer = Signer(keys[identity], identity)
         for channel in receives:
             allowed = {s: keys[s] for s in ALLOWED_SENDERS[channel]}
-            self.verifiers[channel] = Verifier(channel=channel, keys=allowed)
+            self.verifiers[channel] = Verifier(channel=channel, keys=allowed, floor=counter_floor)
 
     def sign(self, channel: str, msg: Any) -> Any:
         """Fill ``msg.auth`` for ``channel`` (unsecured: leave it empty); return ``msg``."""

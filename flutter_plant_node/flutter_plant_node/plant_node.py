@@ -59,7 +59,11 @@ from flutter_node_common.graph import (
     SUPERVISOR_STATUS,
     qos_for,
 )
-from flutter_node_common.message_auth import ControlAuth, declare_keystore
+from flutter_node_common.message_auth import (
+    ControlAuth,
+    declare_counter_floor,
+    declare_keystore,
+)
 from flutter_node_common.parameters import LoggedParameterChanges, declare, float_range, int_range
 from flutter_node_common.publishing import GuardedPublisher, wait_for_acknowledgements
 from flutter_node_common.readers import (
@@ -142,6 +146,7 @@ class PlantNode(LoggedParameterChanges, Node):
                 'plant',
                 declare_keystore(self),
                 (AILERON_COMMAND.name, STORES_RELEASE.name, SUPERVISOR_STATUS.name),
+                counter_floor=declare_counter_floor(self),
             )
         except KeystoreError as error:
             self.get_logger().fatal(f'plant cannot start: {error}')

@@ -41,7 +41,11 @@ from flutter_node_common.graph import (
     STR_STATE,
     qos_for,
 )
-from flutter_node_common.message_auth import ControlAuth, declare_keystore
+from flutter_node_common.message_auth import (
+    ControlAuth,
+    declare_counter_floor,
+    declare_keystore,
+)
 from flutter_node_common.parameters import LoggedParameterChanges, declare, float_range, int_range
 from flutter_node_common.publishing import GuardedPublisher, wait_for_acknowledgements
 from flutter_node_common.readers import (
@@ -162,6 +166,7 @@ class StrNode(LoggedParameterChanges, Node):
                 'str',
                 declare_keystore(self),
                 (STORES_RELEASE.name, SET_CONTROLLER_MODE_SERVICE),
+                counter_floor=declare_counter_floor(self),
             )
         except KeystoreError as error:
             self.get_logger().fatal(f'STR cannot start: {error}')

@@ -45,7 +45,11 @@ from flutter_node_common.graph import (
     SUPERVISOR_STATUS,
     qos_for,
 )
-from flutter_node_common.message_auth import ControlAuth, declare_keystore
+from flutter_node_common.message_auth import (
+    ControlAuth,
+    declare_counter_floor,
+    declare_keystore,
+)
 from flutter_node_common.parameters import LoggedParameterChanges, declare, float_range, int_range
 from flutter_node_common.publishing import wait_for_acknowledgements
 from flutter_node_common.readers import (
@@ -165,7 +169,10 @@ class SupervisorNode(LoggedParameterChanges, Node):
         self._lost = False
         try:  # the keystore of a secured run: a bad one stops the supervisor at start
             self._auth = ControlAuth(
-                'supervisor', declare_keystore(self), (AILERON_COMMAND.name, RELEASE_STORES_SERVICE)
+                'supervisor',
+                declare_keystore(self),
+                (AILERON_COMMAND.name, RELEASE_STORES_SERVICE),
+                counter_floor=declare_counter_floor(self),
             )
         except KeystoreError as error:
             self.get_logger().fatal(f'supervisor cannot start: {error}')

@@ -1,0 +1,151 @@
+"""Replayed and out-of-limit commands over real DDS (issue 13, docs/security.md).
+
+Replay: a secured run is recorded; the STR's signed ``AileronCommand`` messages are read back
+from its bag as raw CDR and a rogue process (``replay_tool.py``) publishes those bytes,
+unchanged, into later secured runs: one with fresh per-run keys, and one that reuses the
+recording's keystore (same key: only the replay window protects). The replayed runs use
+another seed than the recording, so an accepted replay would apply another deflection and
+show in the sensor stream, which is compared with an unattacked twin's (lockstep runs with
+one seed are bit-identical).
+"""
+
+from __future__ import annotations
+
+import json
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+from graph_harness import GraphRun, run_graph
+from rosbags.highlevel import AnyReader
+
+from flutter_msgs.msg import SupervisorEvent
+from flutter_node_common.authentication import write_keystore
+from flutter_recorder.typestore import build_typestore
+
+REPLAYER = Path(__file__).with_name('replay_tool.py')
+SCENARIO = 'constant_speed'
+BASE = {'duration': 4.0, 'plant.lockstep_timeout': 10.0}
+SAMPLES = 401
+RECORDED_SEED, REPLAYED_SEED = 5, 6
+COMMAND_TYPE = 'flutter_msgs/msg/AileronCommand'
+
+
+def _y(run: GraphRun) -> dict[int, float]:
+    return {m.sequence: m.y for m in run.of('modal_sensor') if m.header.frame_id == 'flutter_mode'}
+
+
+def _recorded_commands(bag: Path) -> dict[int, str]:
+    """The STR's signed commands in a bag, raw CDR (hex) by the sample they answer."""
+    out: dict[int, str] = {}
+    with AnyReader([bag], default_typestore=build_typestore()) as reader:
+        connections = [c for c in reader.connections if c.msgtype == COMMAND_TYPE]
+        for _connection, _stamp, raw in reader.messages(connections=connections):
+            msg = reader.typestore.deserialize_cdr(raw, COMMAND_TYPE)
+            if msg.auth.sender == 'str' and any(msg.auth.tag):
+                out.setdefault(int(msg.sample_sequence), bytes(raw).hex())
+    return out
+
+
+def _replayed(
+    env: dict, domain: int, tmp_path: Path, commands: Path, *, name: str, keystore: Path | None
+) -> tuple[GraphRun, dict]:
+    result = tmp_path / f'replay-{name}.json'
+    ready = result.with_suffix('.ready')
+    # On the domain before the graph, so that it sees sample 0 (the replay window's edge).
+    rogue = subprocess.Popen(
+        [sys.executable, str(REPLAYER), '/flutter', str(commands), str(result), str(ready)],
+        env=env,
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+    )
+    # Its reader is not a start-up gate: wait until it is up and discovered, or it can miss
+    # sample 0 (seen: it started at sample 53 on the loaded cores).
+    deadline = time.monotonic() + 30.0
+    while not ready.exists() and time.monotonic() < deadline:
+        time.sleep(0.1)
+    time.sleep(1.0)
+    try:
+        run = run_graph(
+            SCENARIO,
+            domain_id=domain,
+            env=env,
+            output_root=tmp_path / name,
+            overrides={**BASE, 'seed': REPLAYED_SEED},
+            keystore=keystore,
+        )
+    finally:
+        time.sleep(0.5)
+        rogue.send_signal(signal.SIGINT)
+        rogue.wait(timeout=15)
+    return run, json.loads(result.read_text())
+
+
+@pytest.mark.timeout(300)
+def test_commands_replayed_from_a_bag_are_refused(
+    ros_domain: int, ros_env: dict, tmp_path: Path
+) -> None:
+    keystore = tmp_path / 'keys'
+    write_keystore(keystore)
+    recording = run_graph(
+        SCENARIO,
+        domain_id=ros_domain,
+        env=ros_env,
+        output_root=tmp_path / 'recording',
+        overrides={**BASE, 'seed': RECORDED_SEED},
+        record=True,
+        keystore=keystore,
+    )
+    assert recording.result.ok, recording.result.failures
+    assert recording.result.bag_path is not None
+    recorded = _recorded_commands(recording.result.bag_path)
+    assert sorted(recorded) == list(range(SAMPLES)), sorted(recorded)[-5:]
+    commands = tmp_path / 'recorded_commands.json'
+    commands.write_text(json.dumps(recorded))
+    twin = run_graph(
+        SCENARIO,
+        domain_id=ros_domain,
+        env=ros_env,
+        output_root=tmp_path / 'twin',
+        overrides={**BASE, 'seed': REPLAYED_SEED},
+    )
+    assert twin.result.ok, twin.result.failures
+    y_twin = _y(twin)
+    assert sorted(y_twin) == list(range(SAMPLES))
+    # The replayed seed's commands differ from the recorded ones: an accepted one would show.
+    assert any(c.applied != 0.0 for c in twin.of('aileron_command') if c.sample_sequence < 5), (
+        'the first commands are all zero: an accepted replay would not show'
+    )
+    for name, keys in (('new_key', None), ('same_key', keystore)):
+        attacked, sent = _replayed(
+            ros_env, ros_domain, tmp_path, commands, name=name, keystore=keys
+        )
+        assert attacked.result.ok, (name, attacked.result.failures)
+        assert sent['first_sample'] == 0 and sent['replayed_commands'] > SAMPLES, (name, sent)
+        y = _y(attacked)
+        assert sorted(y) == sorted(y_twin), name
+        differing = [k for k in y_twin if y_twin[k] != y[k]]
+        assert not differing, f'{name}: a replayed command moved y from sample {differing[0]}'
+        status = attacked.of('plant_status')[-1]
+        assert status.refused_commands > SAMPLES, (name, status)
+        assert status.deadline_misses == twin.of('plant_status')[-1].deadline_misses, name
+        log = (attacked.result.run_dir / 'logs' / 'plant.log').read_text()
+        # Every replay refused by its tag (new key) or its counter (same key), never by the
+        # latch: a replay the verifier accepted would make the STR's own command a duplicate.
+        assert '(sample ' not in log, f'{name}: a replay passed the verifier'
+        reason = 'bad_tag' if keys is None else 'replay'
+        assert f'refused aileron_command message ({reason}' in log, name
+        details = [
+            e.detail
+            for e in attacked.of('supervisor_events')
+            if e.action == SupervisorEvent.ACTION_INTRUSION
+        ]
+        assert any('unexpected publisher on aileron_command' in d for d in details), details
+        assert any('control messages refused' in d for d in details), details
+        print(
+            f'{name}: sent {sent["replayed_commands"]}, refused {status.refused_commands}, '
+            f'{attacked.result.wall_time:.1f} s'
+        )
