@@ -12,6 +12,7 @@ one seed are bit-identical).
 from __future__ import annotations
 
 import json
+import math
 import signal
 import subprocess
 import sys
@@ -152,3 +153,62 @@ def test_commands_replayed_from_a_bag_are_refused(
             f'{name}: sent {sent["replayed_commands"]}, refused {status.refused_commands}, '
             f'{attacked.result.wall_time:.1f} s'
         )
+
+
+#: The plant's actuator limit [rad] (its `actuator_limit` default, the paper's).
+PLANT_LIMIT = 0.1
+
+
+@pytest.mark.timeout(300)
+def test_an_authenticated_out_of_limit_command_is_clamped(
+    ros_domain: int, ros_env: dict, tmp_path: Path
+) -> None:
+    # A faulty STR, holding its key: allowed 0.5 rad while the plant keeps 0.1, with sensor
+    # noise 20 times the default and a small lambda' so that its law asks for more than
+    # 0.1 rad often (the headline campaign saturates there). The full-order plant publishes
+    # the deflection its actuator reached at every sample (structural_state).
+    run = run_graph(
+        'full_order_constant',
+        domain_id=ros_domain,
+        env=ros_env,
+        output_root=tmp_path,
+        overrides={
+            'duration': 4.0,
+            'plant.speed_ratio': 1.0,
+            'plant.sensor_noise_intensity': 1e-6,
+            'str.lambda_prime': 0.15,
+            'str.actuator_limit': 0.5,
+            # Explicit: the runner gives the plant the STR's limit otherwise.
+            'plant.actuator_limit': PLANT_LIMIT,
+            'plant.lockstep_timeout': 10.0,
+        },
+        record=True,
+    )
+    assert run.result.ok, run.result.failures
+    assert run.result.bag_path is not None
+    commands = [c for c in run.of('aileron_command') if c.auth.sender == 'str']
+    beyond = [c for c in commands if abs(c.applied) > PLANT_LIMIT]
+    assert len(beyond) > 10, max(abs(c.applied) for c in commands)
+    status = run.of('plant_status')[-1]
+    assert status.clamped_commands >= len(beyond), status
+    assert status.refused_commands == 0, status  # authenticated: clamped, not refused
+    flap = _flap_deflections(run.result.bag_path)
+    assert len(flap) > 300
+    assert all(math.isfinite(d) and abs(d) <= PLANT_LIMIT * (1 + 1e-9) for d in flap), max(
+        abs(d) for d in flap
+    )
+    print(
+        f'commands beyond {PLANT_LIMIT} rad: {len(beyond)} of {len(commands)}, clamped '
+        f'{status.clamped_commands}, largest |flap| {max(abs(d) for d in flap):.4f} rad'
+    )
+
+
+def _flap_deflections(bag: Path) -> list[float]:
+    """The deflection the full-order plant's actuator reached, per sample, from the bag."""
+    msgtype = 'flutter_msgs/msg/StructuralState'
+    with AnyReader([bag], default_typestore=build_typestore()) as reader:
+        connections = [c for c in reader.connections if c.msgtype == msgtype]
+        return [
+            float(reader.typestore.deserialize_cdr(raw, msgtype).flap_deflection)
+            for _c, _t, raw in reader.messages(connections=connections)
+        ]
