@@ -74,8 +74,9 @@ from flutter_supervisor.watch import (
 __all__ = ['SupervisorNode', 'main']
 
 
-#: Period of the intrusion watch's look at the graph [s] (wall clock): within one second.
-INTRUSION_PERIOD_S = 0.25
+#: Period of the intrusion watch's look at the graph [s] (wall clock). The goal is a report
+#: within one second of the intruder; DDS discovery takes most of it (docs/security.md).
+INTRUSION_PERIOD_S = 0.1
 #: Wall time after which an unanswered mode-switch request is sent again [s]. A flood of
 #: requests on the STR's service (a rogue's, docs/security.md) can push ours out of the
 #: service's queue; the status stays held for the switch, so without a resend lockstep stalls.
