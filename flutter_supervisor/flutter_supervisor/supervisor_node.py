@@ -76,7 +76,7 @@ __all__ = ['SupervisorNode', 'main']
 
 #: Period of the intrusion watch's look at the graph [s] (wall clock). The goal is a report
 #: within one second of the intruder; DDS discovery takes most of it (docs/security.md).
-INTRUSION_PERIOD_S = 0.1
+INTRUSION_PERIOD_S = 0.25
 #: Wall time after which an unanswered mode-switch request is sent again [s]. A flood of
 #: requests on the STR's service (a rogue's, docs/security.md) can push ours out of the
 #: service's queue; the status stays held for the switch, so without a resend lockstep stalls.
