@@ -44,9 +44,8 @@ from rclpy.exceptions import ParameterUninitializedException
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
-from rclpy.signals import SignalHandlerOptions
 
-from flutter_node_common.runtime import StopRequest, tear_down
+from flutter_node_common.runtime import StopRequest, init_rclpy, tear_down
 from flutter_recorder.errors import UnknownTypeError
 from flutter_recorder.message_types import message_class
 
@@ -366,7 +365,7 @@ def _drain(executor: SingleThreadedExecutor, node: FoxgloveBridge) -> None:
 
 def main(args: list[str] | None = None) -> int:
     """Run the bridge until SIGINT or SIGTERM; return the process exit code."""
-    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+    init_rclpy(args)
     stop = StopRequest().install()
     node: FoxgloveBridge | None = None
     executor = None

@@ -23,8 +23,11 @@ if TYPE_CHECKING:
 
 __all__ = ['ACK_TIMEOUT_S', 'GuardedPublisher', 'wait_for_acknowledgements']
 
-#: How long a node that ends waits for its readers to acknowledge its last samples.
-ACK_TIMEOUT_S = 2.0
+#: How long a node that ends waits for its readers to acknowledge its last samples. With the
+#: graph's Fast DDS profile (heartbeat every 0.1 s, :mod:`.dds_profile`) the wait takes tens
+#: of milliseconds; the bound covers a reader under load and, with a user's own profile, the
+#: default 3 s heartbeat (2 s were shorter than that: every run hit the timeout).
+ACK_TIMEOUT_S = 5.0
 
 
 class GuardedPublisher:

@@ -10,6 +10,7 @@ import threading
 from typing import TYPE_CHECKING
 
 import rclpy
+import rclpy.logging
 from rclpy.executors import (
     Executor,
     ExternalShutdownException,
@@ -19,6 +20,7 @@ from rclpy.executors import (
 from rclpy.experimental import EventsExecutor
 from rclpy.signals import SignalHandlerOptions
 
+from flutter_node_common.dds_profile import use_graph_profile
 from flutter_node_common.exit_timer import GilFreeExitTimer
 from flutter_node_common.scheduling import REALTIME_PRIORITY_ENV, apply_realtime_priority
 
@@ -32,6 +34,7 @@ __all__ = [
     'EXIT_DIVERGED',
     'StopRequest',
     'executor_name',
+    'init_rclpy',
     'make_executor',
     'run_node',
     'tear_down',
@@ -79,6 +82,24 @@ def _apply_scheduling() -> None:
         )
         return
     apply_realtime_priority()
+
+
+def init_rclpy(
+    args: Sequence[str] | None = None,
+    signal_handler_options: SignalHandlerOptions = SignalHandlerOptions.NO,
+) -> None:
+    """``rclpy.init`` with the graph's Fast DDS profile (:mod:`.dds_profile`) in force.
+
+    Every process of the graph starts rclpy through here. The default leaves the signals to
+    :class:`StopRequest`.
+    """
+    user_profile = use_graph_profile()
+    rclpy.init(args=args, signal_handler_options=signal_handler_options)
+    if user_profile is not None:
+        rclpy.logging.get_logger('flutter').info(
+            f'Fast DDS profile {user_profile} (the user\'s) is used instead of the graph\'s: '
+            'its heartbeat period decides how fast the last samples are acknowledged'
+        )
 
 
 def _exit_if_stuck(exit_code: int, after_s: float) -> threading.Timer:
@@ -137,7 +158,7 @@ def run_node(factory: Callable[[], Node], args: Sequence[str] | None = None) -> 
     # it kills a node that does not stop, so a hang leaves a trace.
     faulthandler.register(signal.SIGUSR1, all_threads=True)
     _apply_scheduling()  # before rclpy.init: the DDS threads inherit the policy
-    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+    init_rclpy(args)
     stop = StopRequest().install()
     node = None
     executor = None

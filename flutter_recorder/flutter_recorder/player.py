@@ -28,7 +28,6 @@ from typing import TYPE_CHECKING
 
 import rclpy
 from builtin_interfaces.msg import Time
-from rclpy.duration import Duration
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.qos import HistoryPolicy
@@ -39,6 +38,8 @@ from rosbags.rosbag2 import Reader, ReaderError
 from rosgraph_msgs.msg import Clock
 
 from flutter_node_common.graph import CLOCK_TOPIC, qos_for
+from flutter_node_common.publishing import wait_for_acknowledgements
+from flutter_node_common.runtime import init_rclpy
 
 from .bagfiles import locate
 from .errors import InvalidBagError, RecorderError, UnknownTopicError
@@ -54,7 +55,6 @@ if TYPE_CHECKING:
 __all__ = ['BagPlayer', 'PlaybackResult', 'main', 'playback_offset_s']
 
 _SETTLE_S = 0.3  # after a subscriber matched, let the reverse match complete too
-_ACK_TIMEOUT_S = 2.0
 
 
 def playback_offset_s(stamp_ns: int, first_ns: int, rate: float | None) -> float:
@@ -191,8 +191,7 @@ class BagPlayer(Node):
         result.wall_s = time.monotonic() - start
         result.bag_s = (last_ns - first_ns) / 1e9 if first_ns is not None else 0.0
         if rclpy.ok(context=self.context):
-            for publisher in self._topic_pubs.values():
-                publisher.wait_for_all_acked(Duration(seconds=_ACK_TIMEOUT_S))
+            wait_for_acknowledgements(self._topic_pubs.values(), self.get_logger())
         return result
 
     def destroy_node(self) -> None:
@@ -227,7 +226,7 @@ def main(args: list[str] | None = None) -> int:
     """Command line; see the module docstring. Returns the exit code."""
     argv = sys.argv if args is None else args
     options = _parse(remove_ros_args(argv)[1:])
-    rclpy.init(args=argv, signal_handler_options=SignalHandlerOptions.ALL)
+    init_rclpy(argv, SignalHandlerOptions.ALL)
     node: BagPlayer | None = None
     code = 0
     try:

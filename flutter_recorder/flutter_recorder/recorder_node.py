@@ -40,10 +40,9 @@ from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import HistoryPolicy, QoSProfile
-from rclpy.signals import SignalHandlerOptions
 
 from flutter_node_common.graph import CLOCK_TOPIC, MODAL_SENSOR, TOPICS, TopicSpec, qos_for
-from flutter_node_common.runtime import StopRequest, tear_down
+from flutter_node_common.runtime import StopRequest, init_rclpy, tear_down
 
 from .errors import BagWriteError, RecorderError, UnknownTopicError
 from .logtime import RECEIVE_TIME, SIM_TIME, SimTimeLog, starts_with_stamp
@@ -392,7 +391,7 @@ def main(args: list[str] | None = None) -> int:
     faulthandler.register(signal.SIGUSR1, all_threads=True)  # stacks to the log on demand
     # The first signal ends the recording spin with rclpy still up, so that what the readers
     # hold can be drained into the bag; a second one stops at once (StopRequest).
-    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+    init_rclpy(args)
     stop = StopRequest().install()
     node: RecorderNode | None = None
     executor = None
