@@ -20,7 +20,7 @@ from rclpy.executors import (
 from rclpy.experimental import EventsExecutor
 from rclpy.signals import SignalHandlerOptions
 
-from flutter_node_common.dds_profile import use_graph_profile
+from flutter_node_common.dds_profile import GRAPH_PROFILE, use_graph_profile
 from flutter_node_common.exit_timer import GilFreeExitTimer
 from flutter_node_common.scheduling import REALTIME_PRIORITY_ENV, apply_realtime_priority
 
@@ -87,13 +87,14 @@ def _apply_scheduling() -> None:
 def init_rclpy(
     args: Sequence[str] | None = None,
     signal_handler_options: SignalHandlerOptions = SignalHandlerOptions.NO,
+    profile: str = GRAPH_PROFILE,
 ) -> None:
     """``rclpy.init`` with the graph's Fast DDS profile (:mod:`.dds_profile`) in force.
 
     Every process of the graph starts rclpy through here. The default leaves the signals to
-    :class:`StopRequest`.
+    :class:`StopRequest`. ``profile`` names one of :mod:`.dds_profile`'s files.
     """
-    user_profile = use_graph_profile()
+    user_profile = use_graph_profile(name=profile)
     rclpy.init(args=args, signal_handler_options=signal_handler_options)
     if user_profile is not None:
         rclpy.logging.get_logger('flutter').info(
@@ -146,7 +147,11 @@ class StopRequest:
         return self._event.is_set()
 
 
-def run_node(factory: Callable[[], Node], args: Sequence[str] | None = None) -> int:
+def run_node(
+    factory: Callable[[], Node],
+    args: Sequence[str] | None = None,
+    profile: str = GRAPH_PROFILE,
+) -> int:
     """Create the node, spin it until asked to stop, close it, and return the exit code.
 
     SIGINT and SIGTERM end the spin (``StopRequest``); the node's ``close()`` then runs
@@ -158,7 +163,7 @@ def run_node(factory: Callable[[], Node], args: Sequence[str] | None = None) -> 
     # it kills a node that does not stop, so a hang leaves a trace.
     faulthandler.register(signal.SIGUSR1, all_threads=True)
     _apply_scheduling()  # before rclpy.init: the DDS threads inherit the policy
-    init_rclpy(args)
+    init_rclpy(args, profile=profile)
     stop = StopRequest().install()
     node = None
     executor = None

@@ -32,6 +32,7 @@ from flutter_msgs.msg import (
 )
 from flutter_msgs.srv import ReleaseStores, SetControllerMode
 from flutter_node_common.authentication import KeystoreError
+from flutter_node_common.dds_profile import WATCH_PROFILE
 from flutter_node_common.graph import (
     AILERON_COMMAND,
     DIAGNOSTICS_TOPIC,
@@ -576,7 +577,8 @@ class SupervisorNode(LoggedParameterChanges, Node):
 
 def main(args: list[str] | None = None) -> int:
     """Entry point of ``ros2 run flutter_supervisor supervisor``."""
-    return run_node(SupervisorNode, args)
+    # Its own Fast DDS profile: it announces itself often, so newcomers are seen at once.
+    return run_node(SupervisorNode, args, profile=WATCH_PROFILE)
 
 
 if __name__ == '__main__':
