@@ -14,6 +14,11 @@ Both models are discretised at ``1 / sample_rate`` (model and noise), so the rat
 clock, not the physics. When ``|y|`` crosses ``structural_limit`` the run is declared diverged:
 the plant publishes PlantStatus at once, stops producing samples and exits with
 ``EXIT_DIVERGED``.
+
+Every topic is written through ``GuardedPublisher``: a failed write (a RELIABLE writer
+blocked by a reader fallen behind, then failed by rcl) is counted and logged, throttled, and
+the loop goes on with the next sample; the counts are in the log line at the end. The
+per-sample timing of ``latency_log`` (``timing_log.py``) is kept only when a log is asked for.
 """
 
 from __future__ import annotations
@@ -57,6 +62,7 @@ from flutter_node_common.graph import (
     STORES_RELEASE,
     STRUCTURAL_STATE,
     SUPERVISOR_STATUS,
+    TopicSpec,
     qos_for,
 )
 from flutter_node_common.message_auth import (
@@ -80,6 +86,7 @@ from flutter_plant_node.structural_limit import (
     Divergence,
     StructuralLimit,
 )
+from flutter_plant_node.timing_log import TimingLog
 
 if TYPE_CHECKING:
     from builtin_interfaces.msg import Time as TimeMsg
@@ -165,31 +172,29 @@ class PlantNode(LoggedParameterChanges, Node):
         self._waiting_since = 0.0
         self._published_condition_speed = float('nan')
         self._condition_changed = True
-        self._latency: list[tuple[int, int, int]] = []
-        self._publish_ns: dict[int, int] = {}
-        self._tick_ns: list[int] = []
+        # Benchmark instrumentation: nothing per sample is kept unless a log is asked for.
+        self._timing = (
+            TimingLog.for_run(duration_s=p['duration'], sample_rate=p['sample_rate'])
+            if p['latency_log']
+            else None
+        )
 
-        self._sensor_pub = GuardedPublisher(
-            self.create_publisher(ModalSensorSample, MODAL_SENSOR.name, qos_for(MODAL_SENSOR)),
-            self.get_logger(),
-        )
-        self._condition_pub = self.create_publisher(
-            FlightConditionMsg, FLIGHT_CONDITION.name, qos_for(FLIGHT_CONDITION)
-        )
-        self._status_pub = self.create_publisher(
-            PlantStatus, PLANT_STATUS.name, qos_for(PLANT_STATUS)
-        )
+        # Every writer guarded: one failed write must not end the plant (publishing.py).
+        def guarded(kind: type, spec: TopicSpec) -> GuardedPublisher:
+            return GuardedPublisher(
+                self.create_publisher(kind, spec.name, qos_for(spec)), self.get_logger()
+            )
+
+        self._sensor_pub = guarded(ModalSensorSample, MODAL_SENSOR)
+        self._condition_pub = guarded(FlightConditionMsg, FLIGHT_CONDITION)
+        self._status_pub = guarded(PlantStatus, PLANT_STATUS)
         # Full order only: the reduced (modal) model has no pitch, and its loop is benchmarked.
         self._structure_pub = (
-            self.create_publisher(StructuralState, STRUCTURAL_STATE.name, qos_for(STRUCTURAL_STATE))
+            guarded(StructuralState, STRUCTURAL_STATE)
             if isinstance(self._plant, FullOrderPlant)
             else None
         )
-        self._clock_pub = (
-            self.create_publisher(ClockMsg, CLOCK_TOPIC.name, qos_for(CLOCK_TOPIC))
-            if p['lockstep']
-            else None
-        )
+        self._clock_pub = guarded(ClockMsg, CLOCK_TOPIC) if p['lockstep'] else None
         self.create_subscription(
             AileronCommand, AILERON_COMMAND.name, self._on_command, qos_for(AILERON_COMMAND)
         )
@@ -517,11 +522,8 @@ class PlantNode(LoggedParameterChanges, Node):
     def _on_command(self, msg: AileronCommand) -> None:
         if not self._started or self._finished:
             return
-        now = time.monotonic_ns()
-        if msg.sample_sequence in self._publish_ns:
-            self._latency.append(
-                (msg.sample_sequence, self._publish_ns.pop(msg.sample_sequence), now)
-            )
+        if self._timing is not None:
+            self._timing.answered(msg.sample_sequence, time.monotonic_ns())
         refusal = self._auth.check(AILERON_COMMAND.name, msg)
         if refusal is not None:
             self._refused_commands += 1
@@ -561,7 +563,8 @@ class PlantNode(LoggedParameterChanges, Node):
             self._advance()
 
     def _on_tick(self) -> None:
-        self._tick_ns.append(time.monotonic_ns())
+        if self._timing is not None:
+            self._timing.tick(time.monotonic_ns())
         self._advance()
 
     def _lockstep_watchdog(self) -> None:
@@ -620,9 +623,8 @@ class PlantNode(LoggedParameterChanges, Node):
         msg = ModalSensorSample(sequence=self._index, y=float(y))
         msg.header.stamp = stamp
         msg.header.frame_id = 'flutter_mode'
-        self._publish_ns[self._index] = time.monotonic_ns()
-        if len(self._publish_ns) > 1000:  # unanswered samples: forget the oldest
-            self._publish_ns.pop(next(iter(self._publish_ns)))
+        if self._timing is not None:
+            self._timing.published(self._index, time.monotonic_ns())
         self._waiting_since = time.monotonic()
         self._sensor_pub.publish(msg)
         if self._clock_pub is not None:  # after the sample: the STR must not wait for it
@@ -748,11 +750,12 @@ class PlantNode(LoggedParameterChanges, Node):
 
     def _finish(self) -> None:
         self._finished = True
+        self._loop_timer.cancel()  # no tick (nor timing entry) after the last sample
         self._publish_status()
         self.get_logger().info(
             f'finished {self._index + 1} samples; deadline misses {self._latch.deadline_misses}, '
-            f'late commands {self._latch.late_commands}, '
-            f'failed sensor writes {self._sensor_pub.failures}'
+            f'late commands {self._latch.late_commands}, failed writes '
+            f'{", ".join(f"{topic} {n}" for topic, n in self.failed_writes().items())}'
         )
         # A short lockstep run ends before a slow reader (the recorder) has every sample, and
         # what a reliable writer still holds when its process exits is lost (seen: 162 of 301
@@ -760,17 +763,27 @@ class PlantNode(LoggedParameterChanges, Node):
         wait_for_acknowledgements((self._sensor_pub, *self._writers.values()), self.get_logger())
         rclpy.try_shutdown()
 
+    @property
+    def timing_log(self) -> TimingLog | None:
+        """The ``latency_log`` timing being recorded; None when no log was asked for."""
+        return self._timing
+
+    def failed_writes(self) -> dict[str, int]:
+        """Writes that rcl failed so far, per topic (its last name element)."""
+        pubs = (self._sensor_pub, self._condition_pub, self._status_pub)
+        pubs += tuple(p for p in (self._structure_pub, self._clock_pub) if p is not None)
+        return {p.topic_name.rsplit('/', 1)[-1]: p.failures for p in pubs}
+
     def close(self) -> None:
         """Write the timing log, if asked for."""
-        path = self._params['latency_log']
-        if path:
-            latency = np.array(self._latency, dtype=np.int64).reshape(-1, 3)
-            np.savez(
-                Path(path),
-                sequence=latency[:, 0],
-                publish_ns=latency[:, 1],
-                receive_ns=latency[:, 2],
-                tick_ns=np.array(self._tick_ns, dtype=np.int64),
+        if self._timing is not None:
+            if self._timing.dropped:
+                self.get_logger().warning(
+                    f'latency_log full: {self._timing.dropped} entries beyond its '
+                    f'{self._timing.capacity} samples not recorded'
+                )
+            self._timing.save(
+                Path(self._params['latency_log']),
                 deadline_misses=self._latch.deadline_misses,
                 samples=self._index + 1,
             )
