@@ -10,6 +10,22 @@
 
 Every action is published as a SupervisorEvent. The parameters are read-only: they are read
 once at start-up, so a set at run time would report success and change nothing.
+
+Bad input never ends the node: a ``flight_condition`` field it cannot use (a non-finite or
+negative ``speed_ratio``, a ``dt`` outside the plant's 1/5000 to 1 s) is ignored, counted and
+logged once (``watch.usable_*``), and a failed write on any of its topics is counted
+(``failed_writes`` in ``/diagnostics``) and logged, throttled (``GuardedPublisher``). A
+stores release whose write failed is not taken as done: a scheduled one is sent again with
+the next sample, a requested one is answered "not accepted".
+
+**A restarted plant** starts its sample indices again at 0. One plant's index on a topic
+never goes back, so a ``modal_sensor``, ``flight_condition`` or ``plant_status`` index below
+the last one on the same topic is a new plant (``watch.PlantRestarts``). The supervisor
+takes it up at once, from that message on: it is logged and counted (``plant_restarts``), the
+status answers the new plant's samples, a switch not yet requested of the STR is timed again
+from the new plant's flight conditions, and the plant's refusal counts add up over the
+plants. What happened to the flight stays done: a stores release already sent and a
+mode switch already requested are not repeated, and a divergence verdict stays.
 """
 
 from __future__ import annotations
@@ -43,6 +59,7 @@ from flutter_node_common.graph import (
     STORES_RELEASE,
     SUPERVISOR_EVENTS,
     SUPERVISOR_STATUS,
+    TopicSpec,
     qos_for,
 )
 from flutter_node_common.message_auth import (
@@ -51,7 +68,7 @@ from flutter_node_common.message_auth import (
     declare_keystore,
 )
 from flutter_node_common.parameters import LoggedParameterChanges, declare, float_range, int_range
-from flutter_node_common.publishing import wait_for_acknowledgements
+from flutter_node_common.publishing import GuardedPublisher, wait_for_acknowledgements
 from flutter_node_common.readers import (
     ReaderGate,
     declare_expected_reader_nodes,
@@ -60,11 +77,13 @@ from flutter_node_common.readers import (
 from flutter_node_common.runtime import run_node
 from flutter_supervisor.intrusion import EXPECTED_PUBLISHERS, Endpoint, IntrusionWatch
 from flutter_supervisor.watch import (
+    CumulativeCount,
     DivergenceReport,
     Edge,
     FlagEdges,
     Health,
     LoopWatch,
+    PlantRestarts,
     RefusedInputs,
     release_sample,
     usable_sample_time,
@@ -180,20 +199,20 @@ class SupervisorNode(LoggedParameterChanges, Node):
             raise
         self._intrusions = IntrusionWatch(namespace=self.get_namespace())
         self._reported_refusals = 0  # refusals (ours and the plant's) already reported
-        self._plant_refused = 0
+        self._plant_refused = CumulativeCount()  # over every plant of the run
+        self._restarts = PlantRestarts()
 
-        self._release_pub = self.create_publisher(
-            StoresReleaseEvent, STORES_RELEASE.name, qos_for(STORES_RELEASE)
-        )
-        self._event_pub = self.create_publisher(
-            SupervisorEvent, SUPERVISOR_EVENTS.name, qos_for(SUPERVISOR_EVENTS)
-        )
-        self._status_pub = self.create_publisher(
-            SupervisorStatus, SUPERVISOR_STATUS.name, qos_for(SUPERVISOR_STATUS)
-        )
-        self._diagnostics_pub = self.create_publisher(
-            DiagnosticArray, DIAGNOSTICS_TOPIC.name, qos_for(DIAGNOSTICS_TOPIC)
-        )
+        # Guarded: a write that fails (a reader fallen behind blocks a RELIABLE writer, then
+        # rcl fails the write) is counted and logged; unguarded it ended the node.
+        def guarded(kind: type, spec: TopicSpec) -> GuardedPublisher:
+            return GuardedPublisher(
+                self.create_publisher(kind, spec.name, qos_for(spec)), self.get_logger()
+            )
+
+        self._release_pub = guarded(StoresReleaseEvent, STORES_RELEASE)
+        self._event_pub = guarded(SupervisorEvent, SUPERVISOR_EVENTS)
+        self._status_pub = guarded(SupervisorStatus, SUPERVISOR_STATUS)
+        self._diagnostics_pub = guarded(DiagnosticArray, DIAGNOSTICS_TOPIC)
         # The sensor is taken only once the status and the events reach every reader.
         self._reader_gate = ReaderGate(
             self,
@@ -245,6 +264,7 @@ class SupervisorNode(LoggedParameterChanges, Node):
 
     # -- inputs -----------------------------------------------------------------------------
     def _on_sample(self, msg: ModalSensorSample) -> None:
+        self._plant_index(MODAL_SENSOR.name, msg.sequence)
         self._sample_index = msg.sequence
         self._watch.on_sample(msg.y)
         if self._release_time >= 0.0 and not self._stores_released:
@@ -305,6 +325,8 @@ class SupervisorNode(LoggedParameterChanges, Node):
         self._maybe_switch_mode()
 
     def _on_condition(self, msg: FlightCondition) -> None:
+        if self._plant_index(FLIGHT_CONDITION.name, msg.sample_index):
+            self._last_condition = None  # the old plant's: no rate across two plants
         # A field it cannot use is ignored (the rest of the message still counts), counted in
         # /diagnostics and logged the first time.
         if usable_sample_time(msg.dt):
@@ -328,7 +350,10 @@ class SupervisorNode(LoggedParameterChanges, Node):
             )
 
     def _on_plant_status(self, msg: PlantStatus) -> None:
-        self._plant_refused = int(msg.refused_commands) + int(msg.refused_messages)
+        new_plant = self._plant_index(PLANT_STATUS.name, msg.sample_index)
+        self._plant_refused.update(
+            int(msg.refused_commands) + int(msg.refused_messages), new_plant=new_plant
+        )
         report = self._divergence
         if not report.on_status(
             msg.diverged, msg.divergence_sample, msg.divergence_time, msg.structural_limit
@@ -340,6 +365,31 @@ class SupervisorNode(LoggedParameterChanges, Node):
         )
         self.get_logger().error(detail)
         self._event(SupervisorEvent.ACTION_DIVERGED, detail, sample=report.sample)
+        self._publish_diagnostics()
+
+    # -- plant restarts ---------------------------------------------------------------------
+    def _plant_index(self, topic: str, index: int) -> bool:
+        """Note a plant message's index; True when it is a restarted plant's first on ``topic``."""
+        before = self._restarts.restarts
+        new_plant = self._restarts.observe(topic, index)
+        if self._restarts.restarts > before:
+            self._take_up_restart(topic, index)
+        return new_plant
+
+    def _take_up_restart(self, topic: str, index: int) -> None:
+        """The plant restarted: its samples count from 0 again (rule in the module docstring)."""
+        self._last_condition = None
+        self._held_sample = None  # the old plant's sample: nobody waits for its status now
+        timed_again = self._switch_sample is not None and not (
+            self._mode_request_pending or self._mode_switched or self._switch_failed
+        )
+        if timed_again:  # a sample of the old plant's count: timed again from the new one's
+            self._switch_sample = None
+        self.get_logger().warning(
+            f'plant restarted ({self._restarts.restarts} so far): {topic} index {index} is '
+            f'below the last one; taking up the new plant from here'
+            + ('; the adaptive switch is timed again' if timed_again else '')
+        )
         self._publish_diagnostics()
 
     def _onset_sample(self, index: int, speed_ratio: float) -> int | None:
@@ -376,25 +426,32 @@ class SupervisorNode(LoggedParameterChanges, Node):
             response.message = 'stores already released'
             return response
         effective = self._sample_index + self._lead
-        self._release(
+        if not self._release(
             StoresReleaseEvent.SOURCE_REQUEST,
             request.reason or 'requested',
             effective_sample=effective,
-        )
+        ):
+            response.accepted = False
+            response.sample_index = self._sample_index
+            response.message = 'the stores release could not be sent (write failed)'
+            return response
         response.accepted = True
         response.sample_index = effective
         response.message = f'stores release from sample {effective}'
         return response
 
-    def _release(self, source: int, reason: str, *, effective_sample: int) -> None:
-        self._stores_released = True
+    def _release(self, source: int, reason: str, *, effective_sample: int) -> bool:
+        """Send the release; False when its write failed (then it is not taken as done)."""
         event = StoresReleaseEvent(sample_index=effective_sample, source=source, reason=reason)
         event.header.stamp = self.get_clock().now().to_msg()
-        self._release_pub.publish(self._auth.sign(STORES_RELEASE.name, event))
+        if not self._release_pub.publish(self._auth.sign(STORES_RELEASE.name, event)):
+            return False
+        self._stores_released = True
         self._event(
             SupervisorEvent.ACTION_STORES_RELEASE,
             f'stores release from sample {effective_sample}: {reason}',
         )
+        return True
 
     # -- mode management --------------------------------------------------------------------
     def _maybe_switch_mode(self) -> None:
@@ -474,7 +531,7 @@ class SupervisorNode(LoggedParameterChanges, Node):
             detail = (
                 f'INTRUSION: {refused - self._reported_refusals} control messages refused '
                 f'({refused} in all; supervisor saw {self._auth.describe_refused()}; plant '
-                f'refused {self._plant_refused})'
+                f'refused {self._plant_refused.total})'
             )
             self._reported_refusals = refused
             self.get_logger().error(detail)
@@ -482,7 +539,11 @@ class SupervisorNode(LoggedParameterChanges, Node):
             self._publish_diagnostics()
 
     def _refusals(self) -> int:
-        return self._auth.refused_total() + self._plant_refused
+        return self._auth.refused_total() + self._plant_refused.total
+
+    def _failed_writes(self) -> int:
+        pubs = (self._status_pub, self._event_pub, self._release_pub, self._diagnostics_pub)
+        return sum(p.failures for p in pubs)
 
     # -- health -----------------------------------------------------------------------------
     def _check_health(self) -> None:
@@ -560,6 +621,8 @@ class SupervisorNode(LoggedParameterChanges, Node):
                 KeyValue(key='secured', value=str(self._auth.secured)),
                 KeyValue(key='unexpected_publishers', value=str(self._intrusions.intruders)),
                 KeyValue(key='refused_control_messages', value=str(self._refusals())),
+                KeyValue(key='plant_restarts', value=str(self._restarts.restarts)),
+                KeyValue(key='failed_writes', value=str(self._failed_writes())),
             ],
         )
         array = DiagnosticArray(status=[status])

@@ -3,7 +3,9 @@
 * :class:`LoopWatch`: divergence (rms y, saturation) and controller loss over a window;
 * :class:`FlagEdges`: the edges of a flag the supervisor relays (the STR's fallback);
 * :class:`DivergenceReport`: the plant's structural-limit verdict, taken once;
-* :class:`RefusedInputs` and the ``usable_*`` rules: message fields it cannot use.
+* :class:`RefusedInputs` and the ``usable_*`` rules: message fields it cannot use;
+* :class:`PlantRestarts` and :class:`CumulativeCount`: a restarted plant, whose indices and
+  counts start again at 0.
 """
 
 from __future__ import annotations
@@ -18,11 +20,13 @@ import numpy as np
 __all__ = [
     'MAX_SAMPLE_TIME',
     'MIN_SAMPLE_TIME',
+    'CumulativeCount',
     'DivergenceReport',
     'Edge',
     'FlagEdges',
     'Health',
     'LoopWatch',
+    'PlantRestarts',
     'RefusedInputs',
     'release_sample',
     'usable_sample_time',
@@ -214,3 +218,66 @@ class RefusedInputs:
     def describe(self) -> str:
         """``'dt 2, speed_ratio 1'``, or ``'none'``."""
         return ', '.join(f'{k} {n}' for k, n in sorted(self.counts.items())) or 'none'
+
+
+@dataclass
+class PlantRestarts:
+    """Tells a restarted plant from the sample indices of its messages.
+
+    One plant's index on a topic never goes back: each topic has one writer, RELIABLE, and the
+    index grows by 1 per sample. An index below the last one seen on the same topic is
+    therefore a new plant's (its sequence starts again at 0). The topics (sensor, flight
+    condition, status) see a restart one by one and in any order; the first to show it counts
+    it, and a topic's first message after that is taken as the new plant's even if its index is
+    not below the old one (a status at 1 Hz may come after the new plant passed the old index).
+
+    Attributes
+    ----------
+    restarts : int
+        Plant restarts seen.
+    """
+
+    restarts: int = 0
+    _last: dict[str, int] = field(default_factory=dict)
+    _epoch: dict[str, int] = field(default_factory=dict)  # restart count of each topic's last
+
+    def observe(self, topic: str, index: int) -> bool:
+        """Take one plant index on ``topic``; True when it is a restarted plant's first there."""
+        last = self._last.get(topic)
+        self._last[topic] = index
+        epoch = self._epoch.get(topic, 0)
+        if last is not None and index < last:
+            self.restarts = max(self.restarts, epoch + 1)
+        if last is None or epoch >= self.restarts:
+            self._epoch[topic] = self.restarts
+            return False
+        self._epoch[topic] = self.restarts
+        return True
+
+
+@dataclass
+class CumulativeCount:
+    """A count over every plant of a run, from the counts each plant reports since its start.
+
+    Attributes
+    ----------
+    total : int
+        The earlier plants' last counts plus the current plant's.
+    """
+
+    _earlier: int = 0
+    _last: int = 0
+
+    def update(self, value: int, *, new_plant: bool) -> int:
+        """Take the current plant's count; ``new_plant`` when it is a restarted plant's first.
+
+        A count below the last one is a new plant's too: one plant's counts never go back.
+        """
+        if new_plant or value < self._last:
+            self._earlier += self._last
+        self._last = int(value)
+        return self.total
+
+    @property
+    def total(self) -> int:
+        return self._earlier + self._last
