@@ -64,6 +64,11 @@ def _error_scale0(config: StrConfig) -> float:
     return config.error_scale0
 
 
+@functools.cache
+def _error_scale_floor(config: StrConfig) -> float:
+    return config.error_scale_floor
+
+
 def _index(value: int | None) -> int:
     return -1 if value is None else int(value)
 
@@ -83,6 +88,8 @@ def _guard_row(spec: LaneSpec, config: StrConfig) -> tuple[float, ...]:
     row[kern.G_REJECT_K] = config.reject_k
     row[kern.G_THETA_LIMIT], row[kern.G_ERROR_LIMIT], row[kern.G_POLE_LIMIT] = limits
     row[kern.G_SPIKE] = 0.0 if spec.sensor_spike is None else spec.sensor_spike[1]
+    row[kern.G_SCALE_FLOOR] = _error_scale_floor(config)
+    row[kern.G_STUCK] = 0.0 if spec.sensor_stuck is None else spec.sensor_stuck[2]
     return tuple(row)
 
 
@@ -95,6 +102,9 @@ def _iguard_row(spec: LaneSpec, config: StrConfig) -> tuple[int, ...]:
     row[kern.GI_DWELL] = 0 if health is None else health.good_dwell
     row[kern.GI_RECOVERY] = 0 if health is None else health.recovery_samples
     row[kern.GI_SPIKE_AT] = -1 if spec.sensor_spike is None else spec.sensor_spike[0]
+    stuck = (-1, -1) if spec.sensor_stuck is None else spec.sensor_stuck[:2]
+    row[kern.GI_STUCK_FROM] = stuck[0]
+    row[kern.GI_STUCK_TO] = stuck[0] + stuck[1] if spec.sensor_stuck is not None else -1
     return tuple(row)
 
 
@@ -112,9 +122,9 @@ def str_lanes(specs: Sequence[LaneSpec]) -> tuple[np.ndarray, ...]:
     Every start value is the scalar STR's: ``P~_0`` symmetrised as
     :class:`~flutter_core.rls.RecursiveLeastSquares` stores it (also the health monitor's
     restart covariance), the gate with no accepted sample, the error window full of
-    ``error_scale0 / 1.4826`` and the scale ``error_scale0``
-    (:class:`~flutter_core.robust.RobustErrorScale`), the design ``theta~_0`` as the
-    fallback theta and no candidate (:class:`~flutter_core.str_health.HealthMonitor`).
+    ``error_scale0 / 1.4826``, the scale ``error_scale0`` and its floor ``error_scale_floor``
+    (:class:`~flutter_core.robust.RobustErrorScale`), the design ``theta~_0`` as the fallback
+    theta and no candidate (:class:`~flutter_core.str_health.HealthMonitor`).
     """
     n = len(specs)
     cfgs = [s.str_config() for s in specs]
@@ -143,7 +153,8 @@ def str_lanes(specs: Sequence[LaneSpec]) -> tuple[np.ndarray, ...]:
     window = np.full((n, kern.WINDOW_ROWS, width), math.inf)
     for k, c in enumerate(cfgs):
         scale0 = _error_scale0(c)
-        fstate[k, kern.F_SCALE] = scale0  # the window's median gives it from the first push
+        # RobustErrorScale's start; the window's median gives the scale from the first push.
+        fstate[k, kern.F_SCALE] = max(scale0, _error_scale_floor(c))
         v0 = scale0 / MAD_CONSISTENCY
         w = int(c.scale_window)
         window[k, kern.W_VALUE, :w] = v0

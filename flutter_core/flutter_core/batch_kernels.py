@@ -30,20 +30,22 @@ bound in an inlined function with branches costs two atomic operations per lane 
 the health monitor's rule 33 ns per lane-sample, under 2 ns without). The safeguards'
 functions that other code may inline take and return numbers.
 
-**The median is compared, not computed.** The scale is ``s = 1.4826 m`` with ``m`` the median
-of the last ``n`` values ``|e|``; a step needs it for two comparisons, ``|e| > reject_k s``
-(every step) and ``|e| <= huber_k s`` (weight 1; every adaptive step). For an odd ``n``,
-``m`` is one of the window's values, and ``H(v) = huber_k (1.4826 v)``, rounded as the
-scalar code rounds it, is non-decreasing in ``v``; so ``|e| > H(m)`` exactly when more than
-``n // 2`` of the window's values ``v`` have ``H(v) < |e|``. Each value's thresholds are
-computed once, when it enters the window, and a decision is a count over ``n`` numbers. The
-median itself is computed (by sorting a copy) only where its value is used: a weight below 1
-(3 % of the adaptive steps), a NaN error, and a recorded trace. Keeping the window sorted
-instead cost 30 ns per lane-sample, a third of the batch's budget. The scale is
-``1.4826 m`` of the current window only while every value in it is finite and positive and
-``n`` is odd (``S_LAZY``); otherwise (at the start, whose scale is the design's
-``error_scale0``; a window with a non-finite or zero error, whose median may be invalid and
-then leave the scale as it was; an even ``n``) the scale is kept in ``fstate[k, F_SCALE]`` and
+**The median is compared, not computed.** The scale is ``s = max(1.4826 m, f)`` with ``m`` the
+median of the last ``n`` values ``|e|`` and ``f`` the floor (``StrConfig.error_scale_floor``,
+:mod:`~flutter_core.robust`); a step needs it for two comparisons, ``|e| > reject_k s`` (every
+step) and ``|e| <= huber_k s`` (weight 1; every adaptive step). For an odd ``n``, ``m`` is one
+of the window's values, and ``H(v) = huber_k (1.4826 v)``, rounded as the scalar code rounds it,
+is non-decreasing in ``v``; so ``|e| > H(m)`` exactly when more than ``n // 2`` of the window's
+values ``v`` have ``H(v) < |e|``, and ``|e| > huber_k s`` when besides ``|e| > huber_k f`` (the
+rounded product is non-decreasing in ``s``, so the floor passes through the maximum). Each
+value's thresholds are computed once, when it enters the window, and a decision is a count over
+``n`` numbers. The median itself is computed (by sorting a copy) only where its value is used: a
+weight below 1 (3 % of the adaptive steps), a NaN error, and a recorded trace. Keeping the
+window sorted instead cost 30 ns per lane-sample, a third of the batch's budget. The scale is
+``max(1.4826 m, f)`` of the current window only while every value in it is finite and positive
+and ``n`` is odd (``S_LAZY``); otherwise (at the start, whose scale is the design's
+``error_scale0``; a window with a non-finite or zero error, whose median may be invalid and then
+leave the scale as it was; an even ``n``) the scale is kept in ``fstate[k, F_SCALE]`` and
 updated from the sorted window at every push, as the scalar class does.
 
 **One module.** numba's on-disk cache (``cache=True``) is invalidated by a change of the
@@ -693,13 +695,17 @@ G_THETA_LIMIT = 5  # health bounds
 G_ERROR_LIMIT = 6
 G_POLE_LIMIT = 7
 G_SPIKE = 8  # sensor spike added to y at sample GI_SPIKE_AT [g]
-GUARD_COLUMNS = 9
+G_SCALE_FLOOR = 9  # lowest robust error scale (StrConfig.error_scale_floor; 0: none)
+G_STUCK = 10  # value a stuck sensor gives from GI_STUCK_FROM to GI_STUCK_TO [g]
+GUARD_COLUMNS = 11
 GI_WINDOW = 0  # samples of the median error scale
 GI_HEALTH = 1  # 1: health monitor on
 GI_DWELL = 2  # good_dwell
 GI_RECOVERY = 3  # recovery_samples
 GI_SPIKE_AT = 4  # sample of the sensor spike (-1: none)
-IGUARD_COLUMNS = 5
+GI_STUCK_FROM = 5  # first sample of a stuck sensor (-1: none)
+GI_STUCK_TO = 6  # sample after the last one of a stuck sensor (-1: none)
+IGUARD_COLUMNS = 7
 
 # The error window, ``window[k, W_*, :n]``.
 #: The last ``n`` values ``|e|`` (non-finite: ``inf``), the oldest at ``istate[k, S_HEAD]``.
@@ -815,10 +821,17 @@ def _window_median(window: np.ndarray, k: int, n: int) -> float:
 
 
 @njit(cache=True, _nrt=False)
-def lane_scale(window: np.ndarray, k: int, n: int, fstate: np.ndarray, istate: np.ndarray) -> float:
-    """Lane ``k``'s current robust scale (``RobustErrorScale.scale``)."""
+def lane_scale(
+    window: np.ndarray,
+    k: int,
+    n: int,
+    guard: np.ndarray,
+    fstate: np.ndarray,
+    istate: np.ndarray,
+) -> float:
+    """Lane ``k``'s current robust scale (``RobustErrorScale.scale``, its floor included)."""
     if istate[k, S_LAZY] != 0:
-        return _MAD * _window_median(window, k, n)
+        return max(_MAD * _window_median(window, k, n), guard[k, G_SCALE_FLOOR])
     return fstate[k, F_SCALE]
 
 
@@ -852,14 +865,18 @@ def robust_decide_lane(
 
     While the scale is the window's median (``S_LAZY``), one count decides both comparisons
     on most steps: with ``0 < huber_k <= reject_k``, ``|e| <= huber_k s`` (no more than
-    ``n // 2`` Huber thresholds below ``|e|``) means weight 1 and ``|e| <= reject_k s``;
-    with ``huber_k = 0`` the count of the gross-error thresholds decides. Otherwise (3 % of
-    the adaptive steps, every NaN error, and ``huber_k > reject_k > 0``) ``s`` itself is
-    computed.
+    ``n // 2`` Huber thresholds below ``|e|``, or ``|e| <= huber_k f``) means weight 1 and
+    ``|e| <= reject_k s``; with ``huber_k = 0`` the count of the gross-error thresholds
+    decides, with ``|e| > reject_k f``. Otherwise (3 % of the adaptive steps, every NaN
+    error, and ``huber_k > reject_k > 0``) ``s`` itself is computed. ``f`` is the floor: as
+    ``s = max(1.4826 m, f)`` and a rounded product with a positive factor is non-decreasing,
+    ``|e| > k s`` exactly when ``|e| > k (1.4826 m)`` and ``|e| > k f``, each rounded as the
+    scalar code rounds ``k s``.
     """
     ae = abs(e)
     reject_k = guard[k, G_REJECT_K]
     huber_k = guard[k, G_HUBER_K]
+    floor = guard[k, G_SCALE_FLOOR]
     rejecting = reject_k > 0.0
     exact = True  # compare with the scale itself
     rejected = False
@@ -872,11 +889,13 @@ def robust_decide_lane(
             pass  # no count decides for a NaN
         elif huber_k > 0.0 and (not rejecting or huber_k <= reject_k):
             # |e| <= huber_k s: weight 1, and |e| <= reject_k s
-            exact = _count_below(window, k, W_HUBER, n, ae) > h
+            exact = _count_below(window, k, W_HUBER, n, ae) > h and ae > huber_k * floor
         elif huber_k <= 0.0:  # weight 1; the count decides the gross error
-            rejected = rejecting and _count_below(window, k, W_REJECT, n, ae) > h
+            rejected = (
+                rejecting and _count_below(window, k, W_REJECT, n, ae) > h and ae > reject_k * floor
+            )
             exact = False
-        scale = _MAD * _window_median(window, k, n) if exact else math.nan
+        scale = max(_MAD * _window_median(window, k, n), floor) if exact else math.nan
     if exact:
         rejected = rejecting and ae > reject_k * scale
     tainted = istate[k, S_TAINTED]
@@ -904,9 +923,9 @@ def robust_push_lane(
     """``RobustErrorScale.update(e)`` of lane ``k`` (a clean step).
 
     ``|e|`` (non-finite: ``inf``) replaces the oldest value, with its two thresholds. The
-    new scale is ``1.4826 m`` if the median ``m`` is finite and positive, else the old one;
-    it is only computed while the window holds a value that is not finite and positive, or
-    ``n`` is even (module docstring).
+    new scale is ``max(1.4826 m, floor)`` if the median ``m`` is finite and positive, else
+    the old one; it is only computed while the window holds a value that is not finite and
+    positive, or ``n`` is even (module docstring).
     """
     v = abs(e) if math.isfinite(e) else math.inf
     n = iguard[k, GI_WINDOW]
@@ -919,7 +938,7 @@ def robust_push_lane(
     if istate[k, S_LAZY] != 0 and (special > 0 or n % 2 == 0):
         # The median of the window before this value is the scale to keep if the new
         # median is not valid.
-        fstate[k, F_SCALE] = _MAD * _window_median(window, k, n)
+        fstate[k, F_SCALE] = max(_MAD * _window_median(window, k, n), guard[k, G_SCALE_FLOOR])
         istate[k, S_LAZY] = 0
     s = _MAD * v
     window[k, W_VALUE, head] = v
@@ -932,7 +951,7 @@ def robust_push_lane(
     else:
         mid = _window_median(window, k, n)
         if math.isfinite(mid) and mid > 0.0:
-            fstate[k, F_SCALE] = _MAD * mid
+            fstate[k, F_SCALE] = max(_MAD * mid, guard[k, G_SCALE_FLOOR])
 
 
 @njit(cache=True, _nrt=False)
@@ -1138,9 +1157,10 @@ def _law_theta(
 def _lane_measure(k: int, i: int, y: float, ctrl: tuple) -> tuple[float, float, float, bool, bool]:
     """``SelfTuningRegulator.step`` of lane ``k`` up to the a-priori error.
 
-    The lane's sensor spike is added to ``y``; the plausibility gate judges it, and a gated
-    ``y`` is replaced by the law's prediction ``x~_{t-1}' theta + b0_bar u_{t-1}`` (the taint
-    is set: this target and the next two regressors hold the substitute). Returns ``(y used,
+    A stuck sensor gives its value in place of ``y``, and the lane's sensor spike is added to
+    what it measures; the plausibility gate judges it, and a gated ``y`` is replaced by the
+    law's prediction ``x~_{t-1}' theta + b0_bar u_{t-1}`` (the taint is set: this target
+    and the next two regressors hold the substitute). Returns ``(y used,
     phi~_t = y - b0_bar u_{t-1}, the a-priori error from the current estimate, gated,
     ready)``; ready: the lane is adaptive and past the warm-up.
     """
@@ -1152,6 +1172,8 @@ def _lane_measure(k: int, i: int, y: float, ctrl: tuple) -> tuple[float, float, 
     m = mode[k]
     th = (theta[k, 0], theta[k, 1], theta[k, 2], theta[k, 3])
     yk = y
+    if iguard[k, GI_STUCK_FROM] <= i < iguard[k, GI_STUCK_TO]:
+        yk = guard[k, G_STUCK]
     if i == iguard[k, GI_SPIKE_AT]:
         yk = yk + guard[k, G_SPIKE]
     verdict, last, has_last, since = gate_check(
@@ -1294,10 +1316,10 @@ def _str_step(
 @njit(cache=True, _nrt=False)
 def _str_scales(k0: int, k1: int, status: np.ndarray, ctrl: tuple, scale: np.ndarray) -> None:
     """Each running lane's robust scale after its step (for the records)."""
-    iguard, istate, fstate, window = ctrl[12], ctrl[14], ctrl[15], ctrl[16]
+    guard, iguard, istate, fstate, window = ctrl[11], ctrl[12], ctrl[14], ctrl[15], ctrl[16]
     for k in range(k0, k1):
         if status[k] == RUNNING:
-            scale[k] = lane_scale(window, k, iguard[k, GI_WINDOW], fstate, istate)
+            scale[k] = lane_scale(window, k, iguard[k, GI_WINDOW], guard, fstate, istate)
 
 
 # -- indirect adaptive GMV -----------------------------------------------------------------

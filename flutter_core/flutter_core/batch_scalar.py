@@ -8,8 +8,10 @@
 (switch to adaptive, release signal), then the condition schedule, then the divergence
 check, the controller step and the plant advance. It differs from ``simulate_closed_loop``
 in two things: it stops (not raises) when the indirect controller's RLS update breaks down,
-so that such a lane too has a trajectory to compare, and it adds the lane's sensor spike
-(:attr:`~flutter_core.batch_spec.LaneSpec.sensor_spike`) to the ``y`` the controller
+so that such a lane too has a trajectory to compare, and it gives the controller the lane's
+sensor faults: the stuck sensor's value in place of ``y``
+(:attr:`~flutter_core.batch_spec.LaneSpec.sensor_stuck`), and the sensor spike
+(:attr:`~flutter_core.batch_spec.LaneSpec.sensor_spike`) added to the ``y`` the controller
 measures at that sample, as ``flutter_core/test/test_str_outliers.py`` does: the plant's
 output, which the trajectory records, is untouched. This is what the batch simulator must
 reproduce.
@@ -99,6 +101,9 @@ def run_lane_scalar(spec: LaneSpec) -> LaneTrace:
     status, stop = LaneStatus.COMPLETED, n
     limit = spec.divergence_limit
     spike_at, spike = (-1, 0.0) if spec.sensor_spike is None else spec.sensor_spike
+    stuck_from, stuck_samples, stuck = (
+        (-1, 0, 0.0) if spec.sensor_stuck is None else spec.sensor_stuck
+    )
     for i in range(n):
         if switch is not None and i == switch:
             ctrl.set_mode(ControllerMode.ADAPTIVE)
@@ -112,7 +117,8 @@ def run_lane_scalar(spec: LaneSpec) -> LaneTrace:
             status, stop = LaneStatus.DIVERGED, i
             break
         try:
-            s = ctrl.step(yi + spike if i == spike_at else yi)
+            ym = stuck if stuck_from <= i < stuck_from + stuck_samples else yi
+            s = ctrl.step(ym + spike if i == spike_at else ym)
         except FlutterCoreError:
             status, stop = LaneStatus.ESTIMATOR_FAILED, i
             break

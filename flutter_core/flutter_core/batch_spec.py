@@ -248,6 +248,10 @@ class LaneSpec:
         ``(sample, value)``: ``value`` (g) is added to the ``y`` the STR measures at that
         sample, once; the plant's output and noise are untouched (a sensor fault, as in
         ``flutter_core/test/test_str_outliers.py``). STR lanes only (not ``"indirect"``).
+    sensor_stuck : tuple (int, int, float) or None
+        ``(sample, samples, value)``: from ``sample`` on, for ``samples`` samples, the STR
+        measures ``value`` instead of ``y`` (a flat-lined sensor, ``docs/reliability.md``);
+        a spike at one of these samples is added to ``value``. STR lanes only.
 
     The safeguard settings default to :class:`~flutter_core.selftuner.StrConfig`'s;
     :data:`PAPER_ALGORITHM` (or :meth:`paper_algorithm`) switches them off.
@@ -281,6 +285,7 @@ class LaneSpec:
     scale_window: int = _STR_DEFAULTS.scale_window
     health: HealthLimits | None = field(default_factory=HealthLimits)
     sensor_spike: tuple[int, float] | None = None
+    sensor_stuck: tuple[int, int, float] | None = None
 
     @classmethod
     def paper_algorithm(cls, **changes: object) -> LaneSpec:
@@ -332,6 +337,8 @@ class LaneSpec:
                 raise ConfigurationError("the full-order plant is sampled at dt = 0.01 s")
         if self.sensor_spike is not None:
             self._check_spike()
+        if self.sensor_stuck is not None:
+            self._check_stuck()
         # Validates beta, lambda', b0_bar, trace limit, actuator limit, release floor and the
         # safeguards' settings.
         self.str_config()
@@ -348,6 +355,22 @@ class LaneSpec:
         if self.controller is ControllerKind.INDIRECT:
             raise ConfigurationError("LaneSpec.sensor_spike acts on the STR's lanes only")
         object.__setattr__(self, "sensor_spike", (int(sample), float(value)))
+
+    def _check_stuck(self) -> None:
+        stuck = self.sensor_stuck
+        if not (isinstance(stuck, (tuple, list)) and len(stuck) == 3):
+            raise ConfigurationError(
+                "LaneSpec.sensor_stuck must be (sample, samples, value) or None"
+            )
+        sample, samples, value = stuck
+        for name, number in (("sample", sample), ("samples", samples)):
+            if isinstance(number, bool) or int(number) != number or number < 0:
+                raise ConfigurationError(
+                    f"LaneSpec.sensor_stuck {name} must be an integer >= 0, got {number!r}"
+                )
+        if self.controller is ControllerKind.INDIRECT:
+            raise ConfigurationError("LaneSpec.sensor_stuck acts on the STR's lanes only")
+        object.__setattr__(self, "sensor_stuck", (int(sample), int(samples), float(value)))
 
     # -- derived quantities -------------------------------------------------------------------
     @property

@@ -32,6 +32,16 @@ estimate by a full projection whatever its weight. An error beyond ``reject_k`` 
 (default 20: healthy adaptation, stores release included, reached 10.3, see
 ``docs/str-safety.md``) therefore keeps its sample out of the estimator entirely: from this
 update and the next two.
+
+**Scale floor.** Only clean errors reach the scale, so a scale that has collapsed could never
+grow back: a flat-lined sensor (y stuck for 3 s, found by ``fuzz/fuzz_str.py``) drives the
+errors, and with them the median, to 1e-249; every later error is then a gross error, no
+update is clean again, and the STR stops adapting for good, with nothing reported. The scale
+therefore never goes below a floor, :data:`SCALE_FLOOR_FRACTION` of the STR's initial scale
+(the design's innovation standard deviation): ``s_t = max(1.4826 m_t, floor)``. Healthy runs
+at the design's noise never came below 0.17 of it, so there the floor never binds; at 0.1 the
+gross-error bound is at least 2 design sigmas, which the errors of real data pass again, and
+the scale re-learns within ``window/2`` clean samples (``docs/reliability.md``).
 """
 
 from __future__ import annotations
@@ -45,6 +55,7 @@ __all__ = [
     "DEFAULT_HUBER_K",
     "DEFAULT_REJECT_K",
     "MAD_CONSISTENCY",
+    "SCALE_FLOOR_FRACTION",
     "RobustErrorScale",
     "huber_weight",
 ]
@@ -55,6 +66,8 @@ DEFAULT_HUBER_K = 2.576
 DEFAULT_REJECT_K = 20.0
 #: ``1 / Phi^-1(3/4)``: median(|e|) times this is sigma for Gaussian e.
 MAD_CONSISTENCY = 1.4826
+#: The STR's lowest error scale, as a fraction of its initial scale ("Scale floor" above).
+SCALE_FLOOR_FRACTION = 0.1
 
 
 def huber_weight(error: float, scale: float, k: float) -> float:
@@ -75,31 +88,46 @@ class RobustErrorScale:
     initial : float
         Scale before any error is seen [units of the error], e.g. the innovation standard
         deviation of the design model; the window starts full of errors of that scale.
+    floor : float
+        Lowest scale [units of the error]; 0: none. The scale is
+        ``max(1.4826 median, floor)``, and starts at ``max(initial, floor)``.
     """
 
-    def __init__(self, window: int, initial: float) -> None:
+    def __init__(self, window: int, initial: float, *, floor: float = 0.0) -> None:
         if int(window) != window or window < 3:
             raise ConfigurationError(
                 f"RobustErrorScale.window must be an integer >= 3, got {window}"
             )
         if not (math.isfinite(initial) and initial > 0.0):
             raise ConfigurationError(f"RobustErrorScale.initial must be > 0, got {initial}")
+        if not (math.isfinite(floor) and floor >= 0.0):
+            raise ConfigurationError(f"RobustErrorScale.floor must be >= 0, got {floor}")
         self._factor = MAD_CONSISTENCY
         median_abs = initial / self._factor
         self._errors: deque[float] = deque([median_abs] * int(window), maxlen=int(window))
-        self._scale = float(initial)
+        self._floor = float(floor)
+        self._scale = max(float(initial), self._floor)
 
     @property
     def scale(self) -> float:
         """Current scale ``s_t``."""
         return self._scale
 
+    @property
+    def floor(self) -> float:
+        """Lowest scale (0: none)."""
+        return self._floor
+
     def update(self, error: float) -> float:
-        """Add one error (non-finite ones count as +inf) and return the new scale."""
+        """Add one error (non-finite ones count as +inf) and return the new scale.
+
+        The new scale is ``max(1.4826 m, floor)`` for a finite and positive median ``m``;
+        otherwise (a window of zeros or of infinite errors) the scale stays as it was.
+        """
         self._errors.append(abs(error) if math.isfinite(error) else math.inf)
         ordered = sorted(self._errors)
         n = len(ordered)
         mid = ordered[n // 2] if n % 2 else 0.5 * (ordered[n // 2 - 1] + ordered[n // 2])
         if math.isfinite(mid) and mid > 0.0:
-            self._scale = self._factor * mid
+            self._scale = max(self._factor * mid, self._floor)
         return self._scale

@@ -44,7 +44,13 @@ from .models import (
 )
 from .plausibility import GateVerdict, PlausibilityGate
 from .rls import RecursiveLeastSquares
-from .robust import DEFAULT_HUBER_K, DEFAULT_REJECT_K, RobustErrorScale, huber_weight
+from .robust import (
+    DEFAULT_HUBER_K,
+    DEFAULT_REJECT_K,
+    SCALE_FLOOR_FRACTION,
+    RobustErrorScale,
+    huber_weight,
+)
 from .str_health import HealthLimits, HealthMonitor, HealthReason, implied_pole_radius
 
 __all__ = [
@@ -249,6 +255,15 @@ class StrConfig:
         return math.sqrt(innovation_model(self.design_model, self.noise).xi)
 
     @property
+    def error_scale_floor(self) -> float:
+        """Lowest robust error scale: ``SCALE_FLOOR_FRACTION`` of :attr:`error_scale0`.
+
+        Without it a flat-lined sensor collapses the scale and the STR never adapts again
+        (:mod:`.robust`, "Scale floor").
+        """
+        return SCALE_FLOOR_FRACTION * self.error_scale0
+
+    @property
     def b0_value(self) -> float:
         """The ``b0_bar`` actually used."""
         return float(self.design_model.b0 if self.b0_bar is None else self.b0_bar)
@@ -429,7 +444,9 @@ class SelfTuningRegulator:
             y_limit=config.y_limit, rate_limit=config.rate_limit, dt=config.dt
         )
         self._tainted = 0  # coming steps whose regressor holds a substituted sample
-        self._scale = RobustErrorScale(config.scale_window, config.error_scale0)
+        self._scale = RobustErrorScale(
+            config.scale_window, config.error_scale0, floor=config.error_scale_floor
+        )
         self._health = None if config.health is None else HealthMonitor(config.health, self._theta0)
 
     # -- properties -------------------------------------------------------------------------
@@ -511,7 +528,9 @@ class SelfTuningRegulator:
           that the implied ``g1, g2`` and the law are unchanged;
         * ``p0_choice``, ``noise`` or ``design_model`` changed -> ``P`` restarts from the new
           ``P~_0``;
-        * ``beta`` and ``trace_limit`` apply from the next update; the history is kept.
+        * ``beta`` and ``trace_limit`` apply from the next update; the history is kept;
+        * ``scale_window`` or the scale's floor (``noise``, ``design_model``) changed -> the
+          robust scale's window restarts from the current scale.
         """
         if not isinstance(config, StrConfig):
             raise ConfigurationError("config must be a StrConfig")
@@ -540,8 +559,10 @@ class SelfTuningRegulator:
         self._theta0 = config.initial_theta
         self._p0 = p0
         self._gate.set_limits(y_limit=config.y_limit, rate_limit=config.rate_limit, dt=config.dt)
-        if config.scale_window != old.scale_window:
-            self._scale = RobustErrorScale(config.scale_window, self._scale.scale)
+        floor = config.error_scale_floor
+        if config.scale_window != old.scale_window or floor != self._scale.floor:
+            # The window restarts from the current scale (raised to a new, higher floor).
+            self._scale = RobustErrorScale(config.scale_window, self._scale.scale, floor=floor)
         if config.health != old.health or config.theta0 != old.theta0:
             # New bounds or a new design: the monitor starts over from the new theta~_0.
             self._health = (

@@ -131,6 +131,11 @@ LANES: dict[str, LaneSpec] = {
     "open loop, spike 10 g: gated": LaneSpec(
         controller="open_loop", seed=5, sensor_spike=(100, 10.0)
     ),
+    # A flat-lined sensor (3 s at 0 g from 5 s) at 0.9 Vf: the robust scale sits on its floor,
+    # then re-learns (docs/reliability.md; test_str_fuzz_findings.py).
+    "flat-lined sensor 3 s, 0.9 Vf: scale floor": LaneSpec(
+        speed=SpeedProfile.constant(0.9), seed=1, sensor_stuck=(500, 300, 0.0)
+    ),
 }
 NAMES = list(LANES)
 #: Lanes whose every operation is the scalar one (no BLAS product in the scalar step).

@@ -72,9 +72,11 @@ def _errors(rng: np.random.Generator, n: int) -> np.ndarray:
     e[300:330] = 0.0  # a run of zeros: the median is 0 and the scale must stay as it was
     e[500:520] = math.inf  # a run of infinite errors: the median is inf, the scale stays
     e[700:720] = np.round(e[700:720], 3)  # ties
+    e[900:960] = 1e-12 * rng.standard_normal(60)  # a flat-lined sensor: the scale's floor binds
     return e
 
 
+@pytest.mark.parametrize("floored", [True, False], ids=["floor", "no-floor"])
 @pytest.mark.parametrize(
     ("huber_k", "reject_k", "window"),
     [
@@ -87,16 +89,23 @@ def _errors(rng: np.random.Generator, n: int) -> np.ndarray:
         (5.0, 3.0, 15),  # huber_k > reject_k: no single count decides
     ],
 )
-def test_robust_decisions_are_the_scalar_strs(huber_k: float, reject_k: float, window: int) -> None:
+def test_robust_decisions_are_the_scalar_strs(
+    huber_k: float, reject_k: float, window: int, *, floored: bool
+) -> None:
     """Gross-error check, taint, weight and scale of ``SelfTuningRegulator.step``, step by step.
 
     The scalar side is the STR's own sequence: the weight uses the scale *before* the update,
     a gross error taints this step and the next two, and only clean steps reach the scale.
+    With the STR's floor (``StrConfig.error_scale_floor``) the 60 errors of 1e-12 hold the
+    scale at the floor; without it (the column set to 0) they collapse it.
     """
     guard, iguard, win, fstate, istate = _robust_lane(huber_k, reject_k, window)
-    error_scale0 = LaneSpec().str_config().error_scale0
-    scale = RobustErrorScale(window, error_scale0)
+    config = LaneSpec().str_config()
+    floor = config.error_scale_floor if floored else 0.0
+    guard[0, kern.G_SCALE_FLOOR] = floor
+    scale = RobustErrorScale(window, config.error_scale0, floor=floor)
     tainted = 0
+    at_floor = 0
     status = np.zeros(1, dtype=np.int64)
     ready = np.ones(1, dtype=bool)
     out_clean, out_adapt, out_weight = np.zeros(1, bool), np.zeros(1, bool), np.zeros(1)
@@ -119,8 +128,10 @@ def test_robust_decisions_are_the_scalar_strs(huber_k: float, reject_k: float, w
         tainted = max(0, tainted - 1)
         assert (bool(out_clean[0]), bool(out_adapt[0])) == (clean, adapting), k
         np.testing.assert_array_equal(out_weight[0], weight, err_msg=f"step {k}")
-        assert kern.lane_scale(win, 0, window, fstate, istate) == scale.scale, k
+        assert kern.lane_scale(win, 0, window, guard, fstate, istate) == scale.scale, k
         down_weighted += 0.0 < weight < 1.0
+        at_floor += scale.scale == floor
+    assert bool(at_floor > 20) is floored
     if huber_k > 0.0 and (reject_k == 0.0 or huber_k < reject_k):
         assert down_weighted > 5  # the weight's exact path was taken
 

@@ -5,8 +5,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from flutter_core.errors import ConfigurationError
 from flutter_core.rls import RecursiveLeastSquares
-from flutter_core.robust import RobustErrorScale, huber_weight
+from flutter_core.robust import MAD_CONSISTENCY, RobustErrorScale, huber_weight
 
 
 def test_huber_weight_is_one_inside_and_k_s_over_e_outside() -> None:
@@ -35,6 +36,34 @@ def test_one_outlier_does_not_move_the_scale_but_a_lasting_change_does() -> None
     for e in rng.normal(0.0, 0.3, 30):  # the error level really rose 100-fold
         scale.update(e)
     assert scale.scale > 30 * before
+
+
+def test_the_floor_stops_a_collapse_and_leaves_a_healthy_scale_alone() -> None:
+    """``s = max(1.4826 m, floor)``: tiny errors hold the scale at the floor, and it re-learns.
+
+    Above the floor the scale is the unfloored one, bit for bit (the same rng draws).
+    """
+    rng = np.random.default_rng(5)
+    errors = np.concatenate(
+        (rng.normal(0.0, 0.003, 100), 1e-12 * rng.normal(size=300), rng.normal(0.0, 0.003, 30))
+    )
+    floored = RobustErrorScale(15, initial=0.003, floor=3e-4)
+    plain = RobustErrorScale(15, initial=0.003)
+    for k, e in enumerate(errors):
+        got, want = floored.update(e), plain.update(e)
+        assert got == max(want, 3e-4), k
+    assert plain.scale > 1e-3  # re-learnt once the errors are real again
+    held = RobustErrorScale(3, initial=0.003, floor=3e-4)
+    collapsed = RobustErrorScale(3, initial=0.003, floor=0.0)  # no floor: the old behaviour
+    for e in (1e-12, 2e-12):
+        held.update(e)
+        collapsed.update(e)
+    assert held.scale == 3e-4
+    assert collapsed.scale == MAD_CONSISTENCY * 2e-12
+    assert RobustErrorScale(3, initial=1e-5, floor=3e-4).scale == 3e-4  # starts at the floor
+    for bad in (-1.0, float("nan"), float("inf")):
+        with pytest.raises(ConfigurationError):
+            RobustErrorScale(15, initial=0.003, floor=bad)
 
 
 def test_weighted_update_equals_the_update_of_the_datum_scaled_by_sqrt_q() -> None:
