@@ -39,9 +39,10 @@ errors, and with them the median, to 1e-249; every later error is then a gross e
 update is clean again, and the STR stops adapting for good, with nothing reported. The scale
 therefore never goes below a floor, :data:`SCALE_FLOOR_FRACTION` of the STR's initial scale
 (the design's innovation standard deviation): ``s_t = max(1.4826 m_t, floor)``. Healthy runs
-at the design's noise never came below 0.17 of it, so there the floor never binds; at 0.1 the
+at the design's noise never came below 0.175 of it, so there the floor never binds; at 0.1 the
 gross-error bound is at least 2 design sigmas, which the errors of real data pass again, and
-the scale re-learns within ``window/2`` clean samples (``docs/reliability.md``).
+the STR adapted again within 17 samples of the sensor's return (a floor of 0.01: mostly never;
+``docs/reliability.md``).
 """
 
 from __future__ import annotations
