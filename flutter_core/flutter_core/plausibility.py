@@ -71,6 +71,15 @@ class PlausibilityGate:
         """Samples with ``verdict`` so far."""
         return self._counts[verdict]
 
+    def skip(self, samples: int) -> None:
+        """``samples`` were lost unseen: the rate bound widens over them, as over rejected ones."""
+        self._since += max(0, int(samples))
+
+    def forget(self) -> None:
+        """Drop the reference sample (a restarted source): the next one is judged on range only."""
+        self._last = None
+        self._since = 0
+
     def check(self, y: float) -> GateVerdict:
         """Judge ``y`` (the next sample) and remember it when it is accepted."""
         self._since += 1

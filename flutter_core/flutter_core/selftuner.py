@@ -19,6 +19,12 @@ Per sample ``t`` (:meth:`SelfTuningRegulator.step`):
 switching from ``FIXED_GAIN`` (or ``OPEN_LOOP``) to ``ADAPTIVE`` is bumpless. Every finite or
 non-finite ``y`` is answered with a finite command within the limit.
 
+The steps are taken as adjacent samples. A caller that knows otherwise says so:
+:meth:`SelfTuningRegulator.discontinuity` before the first sample after a gap or a plant
+restart (the rule is in :mod:`.sample_sequence`), and
+:meth:`SelfTuningRegulator.correct_applied` when the plant applied another command than ours
+(a hold after a deadline miss).
+
 :meth:`StrConfig.paper_algorithm` switches the three safeguards (gate, robust weight, health
 monitor) and the trace bound off: the paper's raw algorithm.
 """
@@ -547,6 +553,53 @@ class SelfTuningRegulator:
             self._health = (
                 None if config.health is None else HealthMonitor(config.health, self._theta0)
             )
+
+    def discontinuity(self, *, lost: int = 0, restart: bool = False) -> None:
+        """The next sample does not follow the last one: restart the regressor history.
+
+        ``theta~``, ``P``, the error scale, the health monitor and the release schedule are
+        kept: they describe the plant, which has not changed. What is lost is adjacency, so no
+        RLS update (and no error-scale update) is made until the target and the regressor
+        ``x~_{t-1}`` are again built from samples after the discontinuity with known commands:
+        the next three steps make none, as the first three after start-up.
+
+        Parameters
+        ----------
+        lost : int
+            Samples missing before the next one (a forward gap). The law's history then holds
+            what the plant did meanwhile, as well as it is known: the last ``y`` for the unseen
+            ones, and the last applied ``u``, which the plant held while no answer came. The
+            plausibility gate's rate bound widens over the lost samples.
+        restart : bool
+            The source restarted (the plant counts from 0 again). A restarted plant starts at
+            rest with 0 on its actuator, so the history is zero, as at start-up, and the gate
+            forgets its reference sample.
+        """
+        if restart:
+            self._y = [0.0, 0.0]
+            self._u = [0.0, 0.0, 0.0]
+            self._gate.forget()
+        elif lost > 0:
+            self._y = [self._y[0], self._y[0]]
+            self._u = [self._u[0], self._u[0], self._u[0]]
+            self._gate.skip(lost)
+        # The target of the next step and the two regressors after it hold unknown samples.
+        self._tainted = max(self._tainted, self._WARMUP)
+
+    def correct_applied(self, age: int, u: float) -> bool:
+        """Put the command the plant reports it applied into the history.
+
+        ``age`` 0 is the command of the last step (``u_{t-1}`` of the next one), 1 and 2 the
+        two before it; older ones have left the regressor. A plant that missed a deadline held
+        its previous command instead of ours (``PlantStatus.applied_command``). Updates already
+        made with the old value keep it; the coming targets and regressors use ``u``. Returns
+        whether the history changed; a non-finite ``u`` or an age out of range is ignored.
+        """
+        u = float(u)
+        if not 0 <= age < len(self._u) or not math.isfinite(u) or self._u[age] == u:
+            return False
+        self._u[age] = u
+        return True
 
     def step(self, y: float) -> StrStep:
         """Process ``y_t`` and return ``u_t`` (see the module docstring).
