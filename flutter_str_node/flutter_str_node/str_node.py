@@ -4,10 +4,29 @@ Subscribes to the modal sensor, calls ``flutter_core.SelfTuningRegulator.step`` 
 the aileron command and the STR state. All mathematics lives in flutter_core; this node holds
 parameters, QoS and messages.
 
-Every sensor sample that is not a duplicate or a replay (sequence not above the last one) is
-answered with a finite command within the actuator limit: an implausible ``y`` is gated by the
-core and answered from its prediction. The health of the estimator (gated samples, fallback)
-is published in ``StrState``, on ``AileronCommand.fallback`` and on ``/diagnostics``.
+Every sensor sample that is not stale (a duplicate, a late sample or a replay, at most
+``DEFAULT_STALE_WINDOW`` below the last one) is answered with a finite command within the
+actuator limit: an implausible ``y`` is gated by the core and answered from its prediction.
+The health of the estimator (gated samples, fallback) is published in ``StrState``, on
+``AileronCommand.fallback`` and on ``/diagnostics``.
+
+Sequence integrity (``flutter_core.sample_sequence``, ``docs/reliability.md``): the RLS never
+takes non-adjacent samples for adjacent ones.
+
+* A forward gap in ``ModalSensorSample.sequence`` (samples lost) and a plant restart (the
+  sequence back to 0, or far below the last one) are passed to the core as a discontinuity:
+  the regressor history restarts (held over a gap, at rest after a restart), theta and P are
+  kept, and the next three steps make no update. A restart is taken up at once; pending mode
+  switches and releases, which named samples of the old plant, are dropped.
+* What the plant applied: ``AileronCommand.applied`` is what we ask for. When the plant misses
+  a deadline it holds its previous command (or zeroes it) instead, and says so in
+  ``PlantStatus``, which it publishes on every miss: ``holding_command`` true and
+  ``applied_command`` the value in force over the step into ``sample_index``, i.e. in place
+  of our answer to ``sample_index - 1``. The node puts that value into the core's history
+  (``SelfTuningRegulator.correct_applied``) while it is still in the regressor (the last three
+  commands), or after the step on that sample if the status came first. The status travels
+  on its own topic, so the updates the core made before it arrived keep our value: one per
+  sample the status came late (it follows the sample it names, so usually one).
 """
 
 from __future__ import annotations
@@ -21,6 +40,7 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 
 from flutter_core import ConfigurationError, ControllerMode, SelfTuningRegulator
+from flutter_core.sample_sequence import SampleSequence, SequenceEvent, apply_sequence_verdict
 from flutter_core.selftuner import str_state_fields
 from flutter_core.str_parameters import (
     CONFIG_PARAMETERS,
@@ -29,13 +49,20 @@ from flutter_core.str_parameters import (
     default_parameters,
     parse_mode,
 )
-from flutter_msgs.msg import AileronCommand, ModalSensorSample, StoresReleaseEvent, StrState
+from flutter_msgs.msg import (
+    AileronCommand,
+    ModalSensorSample,
+    PlantStatus,
+    StoresReleaseEvent,
+    StrState,
+)
 from flutter_msgs.srv import SetControllerMode
 from flutter_node_common.authentication import KeystoreError, Refusal
 from flutter_node_common.graph import (
     AILERON_COMMAND,
     DIAGNOSTICS_TOPIC,
     MODAL_SENSOR,
+    PLANT_STATUS,
     SET_CONTROLLER_MODE_SERVICE,
     STORES_RELEASE,
     STR_STATE,
@@ -71,6 +98,14 @@ _LOGGED_REFUSALS = 20
 #: Wall time between two summary lines of dropped or gated samples [s]: a flood of bad
 #: samples costs one line per interval, not one per sample.
 LOG_SUMMARY_PERIOD_S = 1.0
+#: Commands the core keeps in its regressor (u_{t-1}, u_{t-2}, u_{t-3}): a held command
+#: reported for an older one has left it.
+_REGRESSOR_COMMANDS = 3
+#: Holds reported for commands of samples not yet stepped on (the STR lagging), kept until
+#: their sample comes: a few samples' worth, not more.
+_PENDING_HOLDS = 8
+#: Held commands logged one by one; diagnostics count the rest.
+_LOGGED_HOLDS = 5
 
 
 #: description, range enforced by rclpy, and further constraints, per parameter.
@@ -148,7 +183,11 @@ class StrNode(LoggedParameterChanges, Node):
         mode = parse_mode(self.get_parameter('mode').value)
         self._str = SelfTuningRegulator(config, mode=mode)
         self._last_sequence = -1
+        self._sequence = SampleSequence()
         self._rejected = 0
+        self._held_commands = 0  # plant holds put into the regressor
+        self._pending_holds: dict[int, float] = {}  # sample answered -> what the plant held
+        self._unlogged_lost = 0
         self._refused_messages = 0  # control messages and parameter changes refused
         self._unlogged_rejected = 0
         self._unlogged_gated = 0
@@ -195,6 +234,10 @@ class StrNode(LoggedParameterChanges, Node):
             STORES_RELEASE.name,
             self._on_stores_release,
             qos_for(STORES_RELEASE),
+        )
+        # What the plant applied after a deadline miss (its hold) reaches the regressor.
+        self.create_subscription(
+            PlantStatus, PLANT_STATUS.name, self._on_plant_status, qos_for(PLANT_STATUS)
         )
         self._diagnostics_pub = GuardedPublisher(
             self.create_publisher(
@@ -278,16 +321,28 @@ class StrNode(LoggedParameterChanges, Node):
 
     # -- the loop ---------------------------------------------------------------------------
     def _on_sample(self, msg: ModalSensorSample) -> None:
-        if msg.sequence <= self._last_sequence:
+        verdict = self._sequence.observe(msg.sequence)
+        if not verdict.accepted:
             # Duplicates and replays: counted, summarised, and cheap (a flood must not delay
             # the real samples queued behind it).
             self._rejected += 1
             self._unlogged_rejected += 1
             self._maybe_log_summary()
             return
+        if verdict.event is SequenceEvent.RESTART:
+            self._on_plant_restart(msg.sequence)
+        elif verdict.event is SequenceEvent.GAP:
+            self._unlogged_lost += verdict.lost
+            self._maybe_log_summary()
+        apply_sequence_verdict(self._str, verdict)  # gap, restart: no mixed regressor
         self._apply_due_events(msg.sequence)
         step = self._str.step(msg.y)  # never raises: bad y is gated and answered
         self._last_sequence = msg.sequence
+        held = self._pending_holds.pop(msg.sequence, None)
+        if held is not None:  # the plant reported the hold before we answered
+            self._put_hold(msg.sequence, 0, held)
+        for stale in [k for k in self._pending_holds if k < msg.sequence]:
+            del self._pending_holds[stale]  # their samples were lost
         self._last_step = step
         command = AileronCommand(
             sample_stamp=msg.header.stamp,
@@ -328,6 +383,12 @@ class StrNode(LoggedParameterChanges, Node):
             return
         self._next_summary = now + LOG_SUMMARY_PERIOD_S
         parts = []
+        if self._unlogged_lost:
+            parts.append(
+                f'{self._unlogged_lost} sensor samples lost in gaps, no update across them '
+                f'({self._sequence.lost} in {self._sequence.count(SequenceEvent.GAP)} gaps '
+                'in all)'
+            )
         if self._unlogged_rejected:
             parts.append(
                 f'{self._unlogged_rejected} duplicate or out-of-order sensor samples dropped '
@@ -339,7 +400,7 @@ class StrNode(LoggedParameterChanges, Node):
                 f'{self._unlogged_gated} implausible sensor samples gated and answered from '
                 f'the prediction ({gated} in all)'
             )
-        self._unlogged_rejected = self._unlogged_gated = 0
+        self._unlogged_rejected = self._unlogged_gated = self._unlogged_lost = 0
         if parts:
             self.get_logger().warning('; '.join(parts))
 
@@ -387,6 +448,13 @@ class StrNode(LoggedParameterChanges, Node):
                 ),
                 KeyValue(key='gated_samples', value=str(gated)),
                 KeyValue(key='rejected_samples', value=str(self._rejected)),
+                KeyValue(key='lost_samples', value=str(self._sequence.lost)),
+                KeyValue(key='sequence_gaps', value=str(self._sequence.count(SequenceEvent.GAP))),
+                KeyValue(
+                    key='plant_restarts',
+                    value=str(self._sequence.count(SequenceEvent.RESTART)),
+                ),
+                KeyValue(key='held_commands', value=str(self._held_commands)),
                 KeyValue(key='sample_index', value=str(self._last_sequence)),
                 KeyValue(key='secured', value=str(self._auth.secured)),
                 KeyValue(key='refused_messages', value=str(self._refused_messages)),
@@ -395,6 +463,47 @@ class StrNode(LoggedParameterChanges, Node):
         array = DiagnosticArray(status=[status])
         array.header.stamp = self.get_clock().now().to_msg()
         self._diagnostics_pub.publish(array)
+
+    # -- sequence integrity -----------------------------------------------------------------
+    def _on_plant_restart(self, sequence: int) -> None:
+        """The plant counts again from ``sequence``: forget what named the old plant's samples."""
+        dropped = [
+            f'mode switch at {self._pending_mode[0]}' if self._pending_mode else '',
+            f'stores release at {self._pending_release}' if self._pending_release else '',
+        ]
+        self._pending_mode = self._pending_release = None
+        self._pending_holds.clear()
+        self._seen_releases.clear()  # the new plant's samples may name the same indices
+        dropped_text = ', '.join(d for d in dropped if d)
+        self.get_logger().warning(
+            f'plant restart: sample {sequence} after {self._last_sequence}; regressor history '
+            'restarted at rest, estimate kept, no update for 3 samples'
+            + (f'; pending {dropped_text} dropped' if dropped_text else '')
+        )
+
+    def _on_plant_status(self, msg: PlantStatus) -> None:
+        if not msg.holding_command:
+            return  # our commands are in force
+        # The plant's value replaced our answer to the sample before the one it produced.
+        answered = int(msg.sample_index) - 1
+        age = self._last_sequence - answered
+        if self._last_sequence < 0 or answered < 0:
+            return
+        if 0 <= age < _REGRESSOR_COMMANDS:
+            self._put_hold(answered, age, float(msg.applied_command))
+        elif -_PENDING_HOLDS <= age < 0 and len(self._pending_holds) < _PENDING_HOLDS:
+            self._pending_holds[answered] = float(msg.applied_command)
+        # Older (or another plant's): the command has left the regressor.
+
+    def _put_hold(self, answered: int, age: int, applied: float) -> None:
+        if not self._str.correct_applied(age, applied):
+            return
+        self._held_commands += 1
+        if self._held_commands <= _LOGGED_HOLDS:  # then diagnostics count the rest
+            self.get_logger().warning(
+                f'plant held u = {applied:+.4f} in place of our answer to sample {answered}: '
+                f'the regressor holds it ({self._held_commands} so far)'
+            )
 
     def _apply_due_events(self, sequence: int) -> None:
         """Apply a pending mode switch or stores release that is due at this sample."""
