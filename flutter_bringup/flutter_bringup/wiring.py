@@ -41,7 +41,8 @@ GRAPH_READERS: dict[str, tuple[str, ...]] = {
     MODAL_SENSOR.name: ('str', 'supervisor'),
     AILERON_COMMAND.name: ('plant', 'supervisor'),
     STR_STATE.name: (),
-    PLANT_STATUS.name: ('supervisor',),  # the structural-limit verdict
+    # supervisor: the structural-limit verdict; str: the plant's hold after a deadline miss.
+    PLANT_STATUS.name: ('str', 'supervisor'),
     STRUCTURAL_STATE.name: (),
     SUPERVISOR_STATUS.name: ('plant',),  # only as the lockstep gate
     SUPERVISOR_EVENTS.name: (),
