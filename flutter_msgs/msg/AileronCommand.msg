@@ -15,7 +15,9 @@ uint64 sample_sequence
 # Deflection the control law asked for, before the actuator limit [rad].
 float64 commanded
 # Deflection after the +/- actuator limit [rad]; this is what the plant applies and what
-# enters the STR's regressor.
+# enters the STR's regressor. Unless the plant missed its deadline for this answer: it then
+# held its previous command, and says so in PlantStatus (holding_command, applied_command),
+# which the STR writes into its regressor instead.
 float64 applied
 # True when |commanded| exceeded the actuator limit, so applied = +/- limit.
 bool saturated
