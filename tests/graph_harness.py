@@ -101,8 +101,13 @@ def run_graph(
     on_started: Callable[[dict[str, NodeProcess], Node, dict[str, list[Any]]], None] | None = None,
     wall_timeout: float = 120.0,
     keystore: Path | None = None,
+    extra_readers: dict[str, int] | None = None,
 ) -> GraphRun:
-    """Run a scenario to the end while observing it; ``on_started`` may act on the graph."""
+    """Run a scenario to the end while observing it; ``on_started`` may act on the graph.
+
+    ``extra_readers`` counts readers of the test's own processes per topic (a rogue that must
+    see sample 0), which the graph's gated writers then wait for as for the observer.
+    """
     loaded = load_scenario(find_scenario(scenario), overrides=dict(overrides or {}))
 
     context = Context()
@@ -140,7 +145,10 @@ def run_graph(
             echo=True,
             on_started=(lambda nodes: on_started(nodes, node, messages)) if on_started else None,
             # The graph's writers wait for the observer too, so it sees every sample.
-            extra_readers={spec.name: 1 for spec, _ in _WATCHED},
+            extra_readers={
+                name: count + (extra_readers or {}).get(name, 0)
+                for name, count in {spec.name: 1 for spec, _ in _WATCHED}.items()
+            },
             keystore=keystore,
         )
         _drain(messages, lock)

@@ -63,12 +63,11 @@ def _replayed(
         stdout=subprocess.DEVNULL,
         stderr=subprocess.DEVNULL,
     )
-    # Its reader is not a start-up gate: wait until it is up and discovered, or it can miss
-    # sample 0 (seen: it started at sample 53 on the loaded cores).
+    # The plant waits for its reader too (extra_readers), so it sees sample 0: a fixed wait
+    # was not enough on the loaded cores (seen: it started at sample 53, and once not at all).
     deadline = time.monotonic() + 30.0
     while not ready.exists() and time.monotonic() < deadline:
         time.sleep(0.1)
-    time.sleep(1.0)
     try:
         run = run_graph(
             SCENARIO,
@@ -77,6 +76,7 @@ def _replayed(
             output_root=tmp_path / name,
             overrides={**BASE, 'seed': REPLAYED_SEED},
             keystore=keystore,
+            extra_readers={'modal_sensor': 1},
         )
     finally:
         time.sleep(0.5)
