@@ -101,6 +101,7 @@ def _iguard_row(spec: LaneSpec, config: StrConfig) -> tuple[int, ...]:
     row[kern.GI_HEALTH] = 0 if health is None else 1
     row[kern.GI_DWELL] = 0 if health is None else health.good_dwell
     row[kern.GI_RECOVERY] = 0 if health is None else health.recovery_samples
+    row[kern.GI_GROSS_RUN] = 0 if health is None else health.gross_error_run
     row[kern.GI_SPIKE_AT] = -1 if spec.sensor_spike is None else spec.sensor_spike[0]
     stuck = (-1, -1) if spec.sensor_stuck is None else spec.sensor_stuck[:2]
     row[kern.GI_STUCK_FROM] = stuck[0]

@@ -705,7 +705,8 @@ GI_RECOVERY = 3  # recovery_samples
 GI_SPIKE_AT = 4  # sample of the sensor spike (-1: none)
 GI_STUCK_FROM = 5  # first sample of a stuck sensor (-1: none)
 GI_STUCK_TO = 6  # sample after the last one of a stuck sensor (-1: none)
-IGUARD_COLUMNS = 7
+GI_GROSS_RUN = 7  # gross_error_run: consecutive gross errors that fail the health check
+IGUARD_COLUMNS = 8
 
 # The error window, ``window[k, W_*, :n]``.
 #: The last ``n`` values ``|e|`` (non-finite: ``inf``), the oldest at ``istate[k, S_HEAD]``.
@@ -745,7 +746,9 @@ S_REASON = 10
 S_LAZY = 11
 #: Robust scale: values in the window that are not finite and positive.
 S_SPECIAL = 12
-ISTATE_COLUMNS = 13
+#: Health: consecutive gross errors on adaptive steps (``HealthMonitor.gross_error_run``).
+S_GROSS_RUN = 13
+ISTATE_COLUMNS = 14
 
 # Per-lane float state, ``fstate[k, F_*]``.
 #: Gate: the last accepted sample.
@@ -854,14 +857,14 @@ def robust_decide_lane(
     window: np.ndarray,
     fstate: np.ndarray,
     istate: np.ndarray,
-) -> tuple[bool, bool, float]:
+) -> tuple[bool, bool, float, bool]:
     """The gross-error check, taint count and Huber weight of lane ``k``'s step.
 
     ``|e| > reject_k s`` (``reject_k > 0``) taints this step and the next two. Returns
-    ``(clean, adapting, weight)``: an untainted step; a clean step of a lane that is
+    ``(clean, adapting, weight, gross)``: an untainted step; a clean step of a lane that is
     ``ready`` (adaptive, past the warm-up); its Huber weight ``min(1, huber_k s / |e|)`` (0
-    without an update). The taint counts down by one. ``s`` is the scale before this step's
-    error enters it.
+    without an update); ``|e| > reject_k s``. The taint counts down by one. ``s`` is the
+    scale before this step's error enters it.
 
     While the scale is the window's median (``S_LAZY``), one count decides both comparisons
     on most steps: with ``0 < huber_k <= reject_k``, ``|e| <= huber_k s`` (no more than
@@ -907,7 +910,7 @@ def robust_decide_lane(
     if adapt:
         w = huber_weight(e, scale, huber_k) if exact else 1.0
     istate[k, S_TAINTED] = max(0, tainted - 1)
-    return clean, adapt, w
+    return clean, adapt, w, rejected
 
 
 @njit(cache=True, inline="always")
@@ -973,7 +976,7 @@ def robust_decide(
     """:func:`robust_decide_lane` in every running lane (``status[k] == 0``)."""
     for k in range(k0, k1):
         if status[k] == 0:
-            clean[k], adapting[k], weight[k] = robust_decide_lane(
+            clean[k], adapting[k], weight[k], _ = robust_decide_lane(
                 k, ready[k], error[k], guard, iguard, window, fstate, istate
             )
 
@@ -1207,12 +1210,16 @@ def _lane_update_law(
     adapt: bool,
     w: float,
     law: np.ndarray,
+    counted: bool,
+    gross: bool,
 ) -> tuple[float, float]:
     """``SelfTuningRegulator.step`` of lane ``k`` from the update on; returns ``(u_cmd, u_app)``.
 
     The weighted RLS update of an ``adapt`` step (a refused update leaves the estimate: the
     health monitor's ``UPDATE_FAILED``), the health monitor (``_watch_health``: the
-    estimator restarts at the fallback theta with ``P0`` on every failed check), then the
+    estimator restarts at the fallback theta with ``P0`` on every failed check; on a
+    ``counted`` step, adaptive and not gated but without an update, ``_watch_gross_errors``:
+    the run of ``gross`` errors, whose ``gross_error_run``-th is a failed check), then the
     law (2.28) with the law's theta (written to ``law[k]``), the saturation (a NaN command is
     0), the history and the release schedule.
     """
@@ -1224,6 +1231,8 @@ def _lane_update_law(
     th = (theta[k, 0], theta[k, 1], theta[k, 2], theta[k, 3])
     confirmed = (good[k, 0, 0], good[k, 0, 1], good[k, 0, 2], good[k, 0, 3])
     fallback = istate[k, S_FALLBACK] != 0
+    watch = False  # the monitor observes this step
+    reason = REASON_NONE
     if adapt:
         ok, th_new, p_new = _rls_update4(
             _p4(p, k), th, (y1, y2, g0 * u2, g0 * u3), phi, e, beta, w, trace_limit[k]
@@ -1232,35 +1241,47 @@ def _lane_update_law(
             _store4(theta, p, k, th_new, p_new)
             th = th_new
         if iguard[k, GI_HEALTH] != 0:  # SelfTuningRegulator._watch_health
+            istate[k, S_GROSS_RUN] = 0  # a clean step ends a run of gross errors
             reason = health_reason(
                 ok, th, (p[k, 0, 0], p[k, 1, 1], p[k, 2, 2], p[k, 3, 3]), e, guard[k, G_Q0],
                 g0, guard[k, G_THETA_LIMIT], guard[k, G_ERROR_LIMIT], guard[k, G_POLE_LIMIT],
             )  # fmt: skip
-            state = (
-                istate[k, S_FALLBACK], istate[k, S_HAS_CANDIDATE], istate[k, S_HEALTHY_RUN],
-                istate[k, S_RECOVERY], istate[k, S_FALLBACKS], istate[k, S_REASON],
-            )  # fmt: skip
-            action, state = health_observe(
-                reason, state, iguard[k, GI_DWELL], iguard[k, GI_RECOVERY]
-            )
-            istate[k, S_FALLBACK], istate[k, S_HAS_CANDIDATE] = state[0], state[1]
-            istate[k, S_HEALTHY_RUN], istate[k, S_RECOVERY] = state[2], state[3]
-            istate[k, S_FALLBACKS], istate[k, S_REASON] = state[4], state[5]
-            fallback = state[0] != 0
-            if action == RESTART:  # the estimator restarts at the fallback theta, P0
-                th = confirmed
-                for a in range(4):
-                    theta[k, a] = confirmed[a]
-                    for c in range(4):
-                        p[k, a, c] = p0[k, a, c]
-            elif action == CONFIRM:  # the candidate is known-good; the estimate is next
-                confirmed = (good[k, 1, 0], good[k, 1, 1], good[k, 1, 2], good[k, 1, 3])
+            watch = True
+    elif counted and iguard[k, GI_HEALTH] != 0:  # SelfTuningRegulator._watch_gross_errors
+        run = istate[k, S_GROSS_RUN] + 1 if gross else 0
+        if run >= iguard[k, GI_GROSS_RUN]:  # HealthMonitor.count_error: a lasting run
+            run = 0
+            reason = REASON_PREDICTION_ERROR
+            watch = True
+            if fallback:  # ... in fallback: the known-good theta is not; the design's is next
+                confirmed = (theta0[k, 0], theta0[k, 1], theta0[k, 2], theta0[k, 3])
                 for a in range(4):
                     good[k, 0, a] = confirmed[a]
-                    good[k, 1, a] = th[a]
-            elif action == TAKE_CANDIDATE:
-                for a in range(4):
-                    good[k, 1, a] = th[a]
+        istate[k, S_GROSS_RUN] = run
+    if watch:
+        state = (
+            istate[k, S_FALLBACK], istate[k, S_HAS_CANDIDATE], istate[k, S_HEALTHY_RUN],
+            istate[k, S_RECOVERY], istate[k, S_FALLBACKS], istate[k, S_REASON],
+        )  # fmt: skip
+        action, state = health_observe(reason, state, iguard[k, GI_DWELL], iguard[k, GI_RECOVERY])
+        istate[k, S_FALLBACK], istate[k, S_HAS_CANDIDATE] = state[0], state[1]
+        istate[k, S_HEALTHY_RUN], istate[k, S_RECOVERY] = state[2], state[3]
+        istate[k, S_FALLBACKS], istate[k, S_REASON] = state[4], state[5]
+        fallback = state[0] != 0
+        if action == RESTART:  # the estimator restarts at the fallback theta, P0
+            th = confirmed
+            for a in range(4):
+                theta[k, a] = confirmed[a]
+                for c in range(4):
+                    p[k, a, c] = p0[k, a, c]
+        elif action == CONFIRM:  # the candidate is known-good; the estimate is next
+            confirmed = (good[k, 1, 0], good[k, 1, 1], good[k, 1, 2], good[k, 1, 3])
+            for a in range(4):
+                good[k, 0, a] = confirmed[a]
+                good[k, 1, a] = th[a]
+        elif action == TAKE_CANDIDATE:
+            for a in range(4):
+                good[k, 1, a] = th[a]
     nominal = (theta0[k, 0], theta0[k, 1], theta0[k, 2], theta0[k, 3])
     th0, th1, th2, th3 = _law_theta(m, fallback, th, nominal, confirmed)
     law[k, 0], law[k, 1], law[k, 2], law[k, 3] = th0, th1, th2, th3
@@ -1306,8 +1327,12 @@ def _str_step(
             continue
         b = _release_beta(par[k, 3], par[k, 4], release_step[k])
         yk, phi, e, g, ready = _lane_measure(k, i, y[k], ctrl)
-        clean, adapt, w = robust_decide_lane(k, ready, e, guard, iguard, window, fstate, istate)
-        u_cmd[k], u_app[k] = _lane_update_law(k, ctrl, b, yk, phi, e, adapt, w, law)
+        clean, adapt, w, gross = robust_decide_lane(
+            k, ready, e, guard, iguard, window, fstate, istate
+        )
+        u_cmd[k], u_app[k] = _lane_update_law(
+            k, ctrl, b, yk, phi, e, adapt, w, law, ready and not g, gross
+        )
         if clean:
             robust_push_lane(k, e, guard, iguard, window, fstate, istate)
         beta[k], gated[k], error[k], adapting[k], weight[k] = b, g, e, adapt, w

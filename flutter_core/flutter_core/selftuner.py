@@ -12,7 +12,9 @@ Per sample ``t`` (:meth:`SelfTuningRegulator.step`):
    :attr:`ControllerMode.ADAPTIVE`, weighted by the Huber weight of its prediction error
    (:mod:`.robust`);
 3. the health monitor (:mod:`.str_health`) checks the estimate and may put the law on the
-   last known-good ``theta`` (fallback) until the re-learning estimate is healthy again;
+   last known-good ``theta`` (fallback) until the re-learning estimate is healthy again; on
+   an adaptive step without an update it counts gross errors, and a lasting run of them
+   (``HealthLimits.gross_error_run``) is a failed check too;
 4. ``u_t = -x~_t' theta~ / g0_bar`` (2.28), saturated to ``+/- actuator_limit``.
 
 ``g0_bar = b0_bar + lambda'^2 / b0_bar``. The regressor history is kept in every mode, so
@@ -643,13 +645,15 @@ class SelfTuningRegulator:
             self._tainted = 3  # this target and the next two regressors hold the substitute
         phi = y - cfg.b0_value * u1
         error = phi - self._rls.predict(x_prev)
-        if cfg.reject_k > 0.0 and abs(error) > cfg.reject_k * self._scale.scale:
+        gross = cfg.reject_k > 0.0 and abs(error) > cfg.reject_k * self._scale.scale
+        if gross:
             # A gross error (weight 0 of the modified Huber function): neither this target
             # nor the two regressors that will hold this y may reach the estimator, where
             # its leverage x'Px would defeat any error weight.
             self._tainted = 3
         clean = self._tainted == 0
-        adapting = self._mode is ControllerMode.ADAPTIVE and self._index >= self._WARMUP and clean
+        ready = self._mode is ControllerMode.ADAPTIVE and self._index >= self._WARMUP
+        adapting = ready and clean
         weight = 0.0
         if adapting:
             weight = huber_weight(error, self._scale.scale, cfg.huber_k)
@@ -660,6 +664,8 @@ class SelfTuningRegulator:
             except FlutterCoreError:  # overflow: state untouched, the monitor decides
                 update_ok = False
             self._watch_health(error, update_ok)
+        elif ready and verdict is GateVerdict.ACCEPTED:
+            self._watch_gross_errors(gross=gross)
         if clean:
             self._scale.update(error)
         self._tainted = max(0, self._tainted - 1)
@@ -728,6 +734,7 @@ class SelfTuningRegulator:
         monitor = self._health
         if monitor is None:
             return
+        monitor.count_error(gross=False)  # a clean step ends a run of gross errors
         theta = self.theta
         reason = monitor.assess(
             theta=theta,
@@ -737,6 +744,20 @@ class SelfTuningRegulator:
             update_ok=update_ok,
         )
         if monitor.observe(theta, reason):
+            self._rls.reset(theta=monitor.fallback_theta, p=self._p0)
+
+    def _watch_gross_errors(self, *, gross: bool) -> None:
+        """Count an adaptive step that made no update (:mod:`.str_health`, gross-error run).
+
+        A lasting run of gross errors is a wrong estimate, which no update would ever correct
+        (the gross-error lock): the monitor falls back as after a failed check, and the
+        estimator restarts at the fallback ``theta`` with ``P~_0``.
+        """
+        monitor = self._health
+        if monitor is None:
+            return
+        reason = monitor.count_error(gross=gross)
+        if reason is not HealthReason.NONE and monitor.observe(self.theta, reason):
             self._rls.reset(theta=monitor.fallback_theta, p=self._p0)
 
 

@@ -29,12 +29,29 @@ held fixed, as the paper's diagonal ``P0`` holds ``g2/g0``; a negative one is no
 the a-priori prediction
 error ``|e| <= error_limit``; the implied pole radius ``<= pole_limit``.
 
+**Check on the steps that do not adapt: a lasting run of gross errors.** A gross error
+(beyond ``reject_k`` error scales, :mod:`.robust`) makes no update, so the checks above never
+see it. One outlier gives up to three in a row (its sample is the target, then in the next
+two regressors); a longer run is not the sensor but the model: an estimate so wrong that no
+error of the real plant is within ``reject_k`` scales of its prediction. Nothing would
+correct it, for no update runs (the *gross-error lock*, found by ``fuzz/fuzz_str.py``:
+``docs/reliability.md``). So ``gross_error_run`` consecutive gross errors on adaptive steps
+count as a failed check, with the reason ``PREDICTION_ERROR``: the a-priori error is
+implausible, relative to the error scale rather than in g. A gated sample neither
+lengthens nor ends the run (it says nothing about the model); any other error within
+``reject_k`` scales ends it. A lasting run *in* fallback means that the shadow estimate,
+restarted at the known-good ``theta``, is as wrong: that ``theta`` was confirmed on data that
+did not describe the plant (a sensor that read the wing scaled or sign-flipped for many
+seconds teaches a consistent wrong model), so the fallback goes back to the design
+``theta~_0``.
+
 **The rule** (:class:`HealthMonitor`):
 
-* *Fallback.* The first failed check puts the law on the last known-good ``theta``: the
-  estimate confirmed by ``good_dwell`` healthy steps after it was taken (the design
-  ``theta~_0`` when none is confirmed yet). The estimator restarts from that ``theta`` with the
-  initial covariance and keeps learning in the shadow: its estimate is not used.
+* *Fallback.* The first failed check (a lasting run of gross errors included) puts the law
+  on the last known-good ``theta``: the estimate confirmed by ``good_dwell`` healthy steps
+  after it was taken (the design ``theta~_0`` when none is confirmed yet). The estimator
+  restarts from that ``theta`` with the initial covariance and keeps learning in the shadow:
+  its estimate is not used.
 * *Re-entry.* The law takes the shadow estimate back after ``recovery_samples`` consecutive
   shadow steps that pass every check. The shadow starts at the fallback ``theta``, so the
   hand-over is bumpless.
@@ -95,6 +112,11 @@ class HealthLimits:
         Healthy steps that confirm a snapshot of ``theta`` as known-good.
     recovery_samples : int
         Consecutive healthy shadow steps before the law takes the estimate back.
+    gross_error_run : int
+        Consecutive gross errors on adaptive steps that count as a failed check (module
+        docstring). One outlier gives 3; the default, 10 samples (0.1 s at 100 Hz), lets a
+        burst of 7 bad samples in the gate's range pass as outliers. Healthy adaptation gives
+        none: its largest error was 10.3 scales, the gross-error bound is 20.
     """
 
     theta_limit: float = 20.0
@@ -102,13 +124,14 @@ class HealthLimits:
     pole_limit: float = 5.0
     good_dwell: int = 100
     recovery_samples: int = 100
+    gross_error_run: int = 10
 
     def __post_init__(self) -> None:
         for name in ("theta_limit", "error_limit", "pole_limit"):
             value = float(getattr(self, name))
             if not (value > 0.0 and not math.isnan(value)):
                 raise ConfigurationError(f"HealthLimits.{name} must be > 0, got {value}")
-        for name in ("good_dwell", "recovery_samples"):
+        for name in ("good_dwell", "recovery_samples", "gross_error_run"):
             value = getattr(self, name)
             if int(value) != value or value < 1:
                 raise ConfigurationError(f"HealthLimits.{name} must be an integer >= 1")
@@ -119,6 +142,7 @@ class HealthMonitor:
 
     def __init__(self, limits: HealthLimits, theta0: Theta) -> None:
         self._limits = limits
+        self._design: Theta = theta0
         self._confirmed: Theta = theta0
         self._candidate: Theta | None = None
         self._healthy_run = 0  # healthy steps since the candidate was taken
@@ -126,6 +150,7 @@ class HealthMonitor:
         self._recovery = 0
         self._fallbacks = 0
         self._reason = HealthReason.NONE
+        self._gross_run = 0  # consecutive gross errors on adaptive steps
 
     @property
     def limits(self) -> HealthLimits:
@@ -174,6 +199,31 @@ class HealthMonitor:
         if not pole_radius <= lim.pole_limit:
             return HealthReason.IMPLIED_POLES
         return HealthReason.NONE
+
+    @property
+    def gross_error_run(self) -> int:
+        """Consecutive gross errors on adaptive steps so far."""
+        return self._gross_run
+
+    def count_error(self, *, gross: bool) -> HealthReason:
+        """Count one adaptive step's accepted error (not a gated sample); the check's reason.
+
+        ``gross``: the error was beyond ``reject_k`` scales. Returns ``PREDICTION_ERROR`` when
+        it completes a run of ``gross_error_run`` gross errors (the run starts over), else
+        ``NONE``. On ``PREDICTION_ERROR`` the caller goes on as after a failed check: with
+        :meth:`observe`. A run completed in fallback also makes the design ``theta0`` the
+        fallback ``theta`` (module docstring).
+        """
+        if not gross:
+            self._gross_run = 0
+            return HealthReason.NONE
+        self._gross_run += 1
+        if self._gross_run < self._limits.gross_error_run:
+            return HealthReason.NONE
+        self._gross_run = 0
+        if self._fallback:
+            self._confirmed = self._design
+        return HealthReason.PREDICTION_ERROR
 
     def observe(self, theta: Theta, reason: HealthReason) -> bool:
         """Advance the rule by one adaptive step; True when the estimator must restart.

@@ -7,13 +7,16 @@ import math
 import numpy as np
 import pytest
 
+from flutter_core import batch_kernels as kern
 from flutter_core.batch import simulate_batch
+from flutter_core.batch_controllers import str_lanes
 from flutter_core.batch_scalar import run_lane_scalar
 from flutter_core.batch_spec import LaneSpec, SpeedProfile
 from flutter_core.flight import FlightCondition
 from flutter_core.plant import ReducedOrderPlant
 from flutter_core.robust import SCALE_FLOOR_FRACTION
 from flutter_core.selftuner import ControllerMode, SelfTuningRegulator, StrConfig
+from flutter_core.str_health import HealthReason
 
 #: The stuck values of the flat-lined sensor: zero, the smallest subnormal, a tiny reading.
 STUCK_VALUES = (0.0, 5e-324, 1e-9)
@@ -102,3 +105,93 @@ def test_batch_lanes_adapt_again_after_a_flat_lined_sensor_as_the_scalar_str(
         assert np.count_nonzero(scale == floor) > 100  # the floor held while the sensor was stuck
         after = br.adapting[STUCK_FROM + STUCK_SAMPLES :]
         assert np.count_nonzero(after[-1000:]) > 900, spec.sensor_stuck
+
+
+# -- the gross-error lock (fuzz_str seed 1: 3 of 263 recoveries; docs/reliability.md) ------
+#: The sensor reads the wing sign-flipped from 5 s for 1 s (a flipped sign bit that passes the
+#: gate), at Vf with the 1 rad actuator: the configuration of two of the three fuzz locks.
+FLIP_FROM, FLIP_SAMPLES = 500, 100
+LOCK_SPEED, LOCK_ACTUATOR = 1.0, 1.0
+
+
+def _sign_flipped_loop(seed: int) -> tuple[np.ndarray, list]:
+    """Adaptive STR in closed loop, its sensor sign-flipped for 1 s; the ``y`` it measured."""
+    plant = ReducedOrderPlant(condition=FlightCondition(LOCK_SPEED), seed=seed)
+    stn = SelfTuningRegulator(StrConfig(actuator_limit=LOCK_ACTUATOR), mode=ControllerMode.ADAPTIVE)
+    measured, steps = [], []
+    for k in range(2000):
+        y = plant.output
+        if not abs(y) <= 10.0:  # LaneSpec.divergence_limit: the wing has failed
+            break
+        if FLIP_FROM <= k < FLIP_FROM + FLIP_SAMPLES:
+            y = -y
+        step = stn.step(y)
+        measured.append(y)
+        steps.append(step)
+        plant.advance(step.u_applied)
+    return np.array(measured), steps
+
+
+@pytest.mark.parametrize("seed", [1, 2])
+def test_a_lasting_run_of_gross_errors_falls_back_and_the_str_adapts_again(seed: int) -> None:
+    # The flipped sensor teaches the estimate a wrong model; once the sensor is right again,
+    # every error exceeds 20 scales while the scale stays normal. Before the fix no update ran
+    # again and the health monitor, which judged updates only, never saw it: the STR stayed on
+    # the wrong estimate and the wing diverged (about 1.3 s after the sensor's return). Now 10
+    # gross errors in a row are a failed check: fallback, restart, and the STR adapts again.
+    _, steps = _sign_flipped_loop(seed)
+    assert len(steps) == 2000  # the loop held: no divergence
+    after = steps[FLIP_FROM:]  # the run of gross errors starts while the sensor is flipped
+    assert any(s.fallback for s in after)
+    assert steps[-1].fallbacks >= 1
+    assert steps[-1].health_reason is HealthReason.PREDICTION_ERROR
+    # The fallback is entered on a step that made no update: the run of gross errors, not a
+    # check of an updated estimate.
+    entry = next(
+        s for s, before in zip(after[1:], after, strict=False) if s.fallback > before.fallback
+    )
+    assert not entry.adapting
+    assert not steps[-1].fallback
+    assert sum(s.adapting for s in steps[-500:]) > 450  # adapting again in the last 5 s
+
+
+def test_batch_lanes_take_the_scalar_strs_gross_error_decisions() -> None:
+    """The lock's sequence through the compiled STR step of a lane and the scalar STR.
+
+    The ``y`` the scalar STR measured in the closed loop above, with a second sign-flipped
+    stretch, goes sample by sample to a fresh scalar STR and to ``batch_kernels._str_step`` of
+    one lane (an open-loop replay: both see the same ``y``). The sequence holds runs of gross
+    errors out of fallback (the fallback to the known-good theta) and in fallback (back to the
+    design theta~0). Decisions must be identical; theta and u agree to the tolerance.
+    """
+    measured, _ = _sign_flipped_loop(1)
+    measured[1000:1200] *= -1.0
+    spec = LaneSpec(actuator_limit=LOCK_ACTUATOR)
+    config = spec.str_config()
+    assert config == StrConfig(actuator_limit=LOCK_ACTUATOR)
+    ctrl = str_lanes([spec])
+    ctrl[0][0] = kern.MODE_ADAPTIVE
+    istate = ctrl[14]
+    scratch = kern._str_scratch(1)
+    _beta, gated, _error, adapting, _weight, _u_cmd, u_app, law = scratch
+    status = np.zeros(1, dtype=np.int64)
+    stn = SelfTuningRegulator(config, mode=ControllerMode.ADAPTIVE)
+    theta0 = config.initial_theta
+    fallback_thetas = []
+    worst = 0.0
+    for i, y in enumerate(measured):
+        step = stn.step(float(y))
+        kern._str_step(0, 1, i, status, np.array([y]), ctrl, scratch)
+        assert (bool(adapting[0]), bool(gated[0])) == (step.adapting, step.gated), i
+        assert bool(istate[0, kern.S_FALLBACK]) == step.fallback, i
+        assert istate[0, kern.S_REASON] == step.health_reason.value, i
+        assert istate[0, kern.S_FALLBACKS] == step.fallbacks, i
+        worst = max(worst, abs(u_app[0] - step.u_applied), *np.abs(law[0] - step.theta))
+        if step.fallback and (not fallback_thetas or fallback_thetas[-1] != step.theta):
+            fallback_thetas.append(step.theta)
+    assert worst <= TOLERANCE
+    assert stn.state.index == len(measured)
+    # A confirmed theta first, then the design's: the run in fallback went back to theta~0.
+    assert len(fallback_thetas) >= 2
+    assert fallback_thetas[0] != theta0
+    assert theta0 in fallback_thetas[1:]
