@@ -40,10 +40,11 @@ from flutter_core.selftuner import ControllerMode, SelfTuningRegulator, StrConfi
 #: Clean adaptive samples within which the STR must have recovered (20 s at 100 Hz). The
 #: monitor needs 100 healthy shadow steps; the gate accepts at once once the signal is sane.
 RECOVERY_SAMPLES = 2000
-#: A known, open recovery failure (docs/reliability.md, "gross-error lock"): after the bad
-#: input the estimate can be so wrong that every error is a gross error; no update runs again
-#: and the health monitor, which judges adaptive updates only, never sees it. The driver counts
-#: these locks (``--strict-recovery`` raises on the first); every other violation raises.
+#: The gross-error lock (docs/reliability.md), fixed: after the bad input the estimate could be
+#: so wrong that every error was a gross error; no update ran again and the health monitor,
+#: which judged adaptive updates only, never saw it. The monitor now counts runs of gross
+#: errors. The driver still counts recoveries that fail this way (``gross-error locks`` in its
+#: output; 0 for seed 1 since the fix); ``--strict-recovery`` raises on the first.
 STRICT_RECOVERY = False
 _PLANT_RESTART_G = 5.0  # a plant this far out has diverged (open loop at 1.3 Vf): restart it
 

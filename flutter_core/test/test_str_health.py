@@ -92,6 +92,56 @@ def test_without_a_confirmed_theta_the_fallback_is_the_design() -> None:
     assert monitor.fallback_theta == THETA0
 
 
+def test_a_run_of_gross_errors_is_a_failed_check_and_one_outlier_is_not() -> None:
+    """``count_error``: the ``gross_error_run``-th gross error in a row fails (the lock's fix).
+
+    One outlier gives 3 gross errors in a row (its sample is the target, then in two
+    regressors): no fallback. An error within the bound ends a run. A run completed in
+    fallback makes the design theta the fallback theta: the confirmed one is not known-good.
+    """
+    limits = HealthLimits(good_dwell=10, recovery_samples=5)
+    assert HealthLimits().gross_error_run == 10
+    monitor = HealthMonitor(limits, THETA0)
+    good = (1.8, -0.9, -0.4, 0.01)
+    _healthy(monitor, good, 11)  # confirmed
+    for _ in range(3):  # one outlier
+        assert monitor.count_error(gross=True) is HealthReason.NONE
+    assert monitor.gross_error_run == 3
+    assert monitor.count_error(gross=False) is HealthReason.NONE
+    assert monitor.gross_error_run == 0
+    for _ in range(limits.gross_error_run - 1):
+        assert monitor.count_error(gross=True) is HealthReason.NONE
+    assert not monitor.in_fallback
+    reason = monitor.count_error(gross=True)
+    assert reason is HealthReason.PREDICTION_ERROR
+    assert monitor.gross_error_run == 0  # the run starts over
+    assert monitor.fallback_theta == good  # out of fallback: the confirmed theta
+    assert monitor.observe(good, reason)
+    assert monitor.in_fallback
+    for _ in range(limits.gross_error_run - 1):
+        assert monitor.count_error(gross=True) is HealthReason.NONE
+    assert monitor.count_error(gross=True) is HealthReason.PREDICTION_ERROR
+    assert monitor.fallback_theta == THETA0  # in fallback: back to the design
+    assert monitor.observe(THETA0, HealthReason.PREDICTION_ERROR)
+    assert monitor.fallbacks == 1
+
+
+def test_a_spike_in_the_gates_range_causes_no_fallback() -> None:
+    """A single outlier that passes the gate (1 g) is still only rejected, never a fallback."""
+    cfg = StrConfig()
+    stepper = SelfTuningRegulator(cfg, mode=ControllerMode.ADAPTIVE)
+    rng = np.random.default_rng(4)
+    skipped = 0
+    for k in range(600):
+        y = 0.005 * float(rng.standard_normal()) + (1.0 if k == 300 else 0.0)
+        step = stepper.step(y)
+        skipped += step.index >= 300 and not step.adapting and not step.gated
+    # The spike and the two regressors that hold it: gross errors; their taint keeps out at
+    # most two more. No run of 10.
+    assert 3 <= skipped <= 5
+    assert step.fallbacks == 0
+
+
 @pytest.mark.parametrize(
     ("kwargs", "reason"),
     [
