@@ -324,23 +324,31 @@ HEADER = (
 
 def save_figure(results: list[CaseResult], path: Path) -> None:
     """Round-trip distributions per case (log scale), as a small PNG."""
+    import textwrap  # noqa: PLC0415
+
     import matplotlib  # noqa: PLC0415 - only for the figure
 
     matplotlib.use('Agg')
     import matplotlib.pyplot as plt  # noqa: PLC0415
 
-    fig, ax = plt.subplots(figsize=(7.5, 3.6), dpi=100)
-    data = [np.clip(r.latency_ms, 1e-2, None) for r in results if r.latency_ms.size]
-    labels = [r.case.label.replace(' (', '\n(') for r in results if r.latency_ms.size]
-    ax.violinplot(data, showmedians=True, showextrema=True)
-    for i, r in enumerate([r for r in results if r.latency_ms.size], start=1):
+    shown = [r for r in results if r.latency_ms.size]
+    fig, ax = plt.subplots(figsize=(8.0, 3.8), dpi=90)
+    ax.violinplot([np.clip(r.latency_ms, 1e-2, None) for r in shown], showmedians=True)
+    for i, r in enumerate(shown, start=1):
         ax.plot(i, np.percentile(r.latency_ms, 99), 'k_', markersize=14)
+        ax.text(i, 600, f'{r.miss_percent:.1f} %', ha='center', fontsize=7)
+    ax.text(0.4, 600, 'misses', ha='right', fontsize=7)
     ax.axhline(10.0, color='tab:red', lw=0.8, ls='--')
-    ax.text(0.55, 11.0, 'sample period (deadline)', color='tab:red', fontsize=7)
+    ax.text(0.55, 11.5, 'sample period (deadline)', color='tab:red', fontsize=7)
     ax.set_yscale('log')
+    ax.set_ylim(0.3, 1000)
     ax.set_ylabel('round trip [ms]')
-    ax.set_xticks(range(1, len(labels) + 1), labels, fontsize=7)
-    ax.set_title('Plant round trip y_t → u_t across the relay, 100 Hz (bar: p99)', fontsize=9)
+    labels = [textwrap.fill(r.case.label, 11) for r in shown]
+    ax.set_xticks(range(1, len(shown) + 1), labels, fontsize=7)
+    ax.set_title(
+        'Plant round trip y_t → u_t, graph QoS (RELIABLE KEEP_ALL), 100 Hz; black bar: p99',
+        fontsize=9,
+    )
     fig.tight_layout()
     path.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(path)
