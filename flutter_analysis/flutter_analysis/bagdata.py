@@ -9,6 +9,10 @@ the ``sample_index`` of each ``FlightCondition`` message (and back-filled before
 The full-order plant's ``StructuralState`` (pitch, plunge, flap, gust) is in
 :attr:`RunData.structure` when the bag has it (``None`` otherwise, e.g. the reduced model).
 
+Rows by sample cannot hold a sample seen twice (a duplicate: the last one is kept) or a plant
+restart (the restarted plant's samples overwrite the first plant's). :attr:`RunData.stream`
+keeps the control messages as they come in the bag, for the re-drive.
+
 Topics are found by message type, so any namespace works.
 """
 
@@ -42,6 +46,7 @@ if TYPE_CHECKING:
 __all__ = [
     'MODE_LABELS',
     'STRUCTURE_FIELDS',
+    'ControlStream',
     'Event',
     'RunData',
     'SequenceGap',
@@ -90,6 +95,22 @@ class StructuralData(NamedTuple):
 
 
 STRUCTURE_FIELDS: tuple[str, ...] = StructuralData._fields
+
+
+class ControlStream(NamedTuple):
+    """The control loop's messages in bag order, one column dict per type.
+
+    Each dict holds the decoded fields (``'sequence'``, ``'y'``; ``'sample_sequence'``,
+    ``'commanded'``, ...) of every message of its type, in bag order, and ``'position'``: the
+    message's place among all four types. Bag order is log time, ties in the order written:
+    the order in which the recorder received them, the best record of the order in which the
+    STR received them (``redrive``). An empty dict: no message of that type.
+    """
+
+    sensor: dict[str, NDArray[Any]]  # ModalSensorSample
+    command: dict[str, NDArray[Any]]  # AileronCommand
+    state: dict[str, NDArray[Any]]  # StrState
+    status: dict[str, NDArray[Any]]  # PlantStatus
 
 
 @dataclass(frozen=True)
@@ -148,6 +169,9 @@ class RunData:
         Where the run lives.
     structure : StructuralData or None
         The full-order plant's structural state (``None``: no ``StructuralState`` recorded).
+    stream : ControlStream or None
+        Sensor, command, STR-state and plant-status messages in bag order (``None``: built
+        by hand, not loaded).
     """
 
     sample: NDArray[np.int64]
@@ -182,6 +206,7 @@ class RunData:
     structure: StructuralData | None = None
     gated_samples: int = 0
     str_fallbacks: int = 0
+    stream: ControlStream | None = None
 
     @property
     def n(self) -> int:
@@ -240,23 +265,37 @@ def _columns(store: Typestore, typename: str, raws: list[bytes]) -> dict[str, ND
     return {k: np.array(v) for k, v in out.items()}
 
 
+_STREAM = (SENSOR, COMMAND, STATE, STATUS)
+
+
 def _read(
     bag_dir: Path, store: Typestore
 ) -> tuple[dict[str, dict[str, NDArray[Any]]], dict[str, list[Any]], int]:
     """Columns of every wanted type, the event messages, and the sensor message count.
+
+    The columns of the :class:`ControlStream` types also hold ``'position'``, each message's
+    place among them in bag order.
 
     Messages are decoded with the schemas stored in the bag (AnyReader's typestore), so older
     bags stay readable when a message gains a field; ``store`` is used only for bags without
     schemas.
     """
     raws: dict[str, list[bytes]] = {t: [] for t in _WANTED}
+    positions: dict[str, list[int]] = {t: [] for t in _STREAM}
     try:
         with AnyReader([bag_dir], default_typestore=store) as reader:
             conns = [c for c in reader.connections if c.msgtype in _WANTED]
+            position = 0
             for conn, _stamp, raw in reader.messages(connections=conns):
                 raws[conn.msgtype].append(raw)
+                if conn.msgtype in positions:
+                    positions[conn.msgtype].append(position)
+                    position += 1
             bag_store = reader.typestore
             columns = {t: _columns(bag_store, t, r) for t, r in raws.items() if r}
+            for t, where in positions.items():
+                if t in columns:
+                    columns[t]['position'] = np.array(where, dtype=np.int64)
             events = {
                 t: [bag_store.deserialize_cdr(r, t) for r in raws[t]] for t in (RELEASE, SUPERVISOR)
             }
@@ -466,6 +505,7 @@ def load_run(path: Path | str, *, store: Typestore | None = None) -> RunData:
         structure=_structure(n, first, columns.get(STRUCTURE, {})),
         gated_samples=_final_count(state, 'gated_samples'),
         str_fallbacks=_final_count(state, 'fallbacks'),
+        stream=ControlStream(sensor=sensor, command=command, state=state, status=status),
     )
 
 

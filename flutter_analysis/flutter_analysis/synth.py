@@ -8,7 +8,10 @@ them in a lockstep run:
 
 * the STR node: it answers every sample it receives, a non-finite ``y`` too (the core gates it
   and answers from its prediction: ``StrState.gated_samples``); a sample that never reaches it
-  (``unanswered_samples``: lost on the way) gets no command and no state; a mode switch or
+  (``unanswered_samples``: lost on the way) gets no command and no state, and the next one is
+  a gap of the node's sequence rule; the plant's status of a held command is put into the
+  regressor just after the step on the sample it comes with
+  (:class:`~flutter_analysis.str_sequence.NodeSequence`, the node's book-keeping); a mode switch or
   stores release applies before its sample; ``samples_since_release`` counts the STR's steps
   from the release;
 * the plant node: the command answering ``y_t`` acts on ``y_{t+1}``; a missing one is held
@@ -51,6 +54,7 @@ from flutter_plant_node.loop_timing import CommandLatch, LossAction
 from flutter_recorder.typestore import build_typestore
 from flutter_supervisor.watch import Health, LoopWatch
 
+from .str_sequence import NodeSequence
 from .strparams import parameters_from_config
 
 if TYPE_CHECKING:
@@ -200,6 +204,7 @@ class _GraphRegulator(SelfTuningRegulator):
         self.latch_states: list[_LatchState] = []
         self._since_release = -1
         self._release_pending = False
+        self.node = NodeSequence(self)  # the STR node's sequence rule and hold corrections
 
     def latch_state(self) -> _LatchState:
         """The plant's status fields now."""
@@ -221,7 +226,9 @@ class _GraphRegulator(SelfTuningRegulator):
         if index in self._dropped:  # never reached the STR: no command, no state
             answer = None
         else:
+            self.node.admit(index)  # the next one after a lost sample is a gap
             answer = super().step(published)  # a NaN is gated and answered
+            self.node.stepped(index)
             # The STR node counts its own steps from the release (_apply_due_events).
             if self._since_release >= 0:
                 self._since_release += 1
@@ -231,6 +238,7 @@ class _GraphRegulator(SelfTuningRegulator):
         self.answers.append(answer)
         self.since_release.append(self._since_release)
         self.rejected.append(0)  # no duplicates or replays in a synthetic run
+        self._plant_status(index)
         applied = self.latch.take(index)
         if answer is not None:
             return answer
@@ -246,6 +254,19 @@ class _GraphRegulator(SelfTuningRegulator):
             adapting=False,
         )
         return cast('StrStep', held)  # the loop reads only these fields
+
+    def _plant_status(self, index: int) -> None:
+        """The ``PlantStatus`` the plant publishes with ``y_index``, as the node takes it.
+
+        It comes after the sample (``_Publisher``), and the STR steps on the sample first.
+        """
+        states = self.latch_states
+        if index == 0:
+            return
+        missed = states[index].deadline_misses > states[index - 1].deadline_misses
+        if missed or index % STATUS_PERIOD == 0:
+            status = states[index]
+            self.node.plant_status(index, holding=status.holding, applied=status.applied)
 
 
 def _stores(index: int, release_at: int | None) -> StoresConfiguration:
