@@ -30,7 +30,7 @@ differs from a recorded run.
 from __future__ import annotations
 
 import math
-from collections.abc import Callable
+from collections.abc import Callable, Iterable
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, NamedTuple, cast
@@ -65,6 +65,7 @@ __all__ = [
     'SimulatedRun',
     'SupervisorTrace',
     'simulate',
+    'write_messages',
     'write_run',
 ]
 
@@ -614,6 +615,40 @@ def write_run(
             bag.add(topic, _TOPICS[topic])
         _Publisher(bag, sim, drop_sequences).publish()
     return folder
+
+
+def write_messages(
+    bag_dir: Path,
+    messages: Iterable[tuple[str, dict[str, Any]]],
+    *,
+    store: Typestore | None = None,
+    dt_ns: int = 1_000_000,
+) -> Path:
+    """Write ``messages`` as a bag ``bag_dir`` (created), in this order, and return it.
+
+    Each message is ``(topic, fields)``: a topic of the graph under ``/flutter`` without the
+    namespace (``'modal_sensor'``, ``'plant_status'``, ...) and its fields (the others are
+    zero; a ``header`` is stamped with the log time). The ``k``-th message is logged at
+    ``k * dt_ns``, so the bag keeps this order: a hand-made message sequence for a test
+    (duplicates, a restart) that :func:`simulate` cannot make.
+    """
+    store = build_typestore() if store is None else store
+    with Writer(bag_dir, version=9, storage_plugin=StoragePlugin.MCAP) as writer:
+        bag = _Bag(writer, store)
+        for k, (topic, given) in enumerate(messages):
+            name = f'{NS}/{topic}'
+            fields = dict(given)
+            if name not in bag.connections:
+                bag.add(name, _TOPICS[name])
+            ns = k * dt_ns
+            factory = bag.types[_TOPICS[name]]
+            if any(f == 'header' for f, _ in factory.fields):
+                stamp = bag.types['builtin_interfaces/msg/Time'](
+                    sec=ns // 10**9, nanosec=ns % 10**9
+                )
+                fields = {'header': bag.types['std_msgs/msg/Header'](stamp=stamp), **fields}
+            bag.write(name, ns, factory(**fields))
+    return Path(bag_dir)
 
 
 class _Publisher:
