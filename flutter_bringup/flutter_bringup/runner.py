@@ -25,8 +25,9 @@ import shutil
 import signal
 import subprocess
 import sys
+import threading
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import IO, TYPE_CHECKING, Any
 
@@ -66,6 +67,7 @@ __all__ = [
     'EXIT_UNEXPECTED_DIVERGENCE',
     'NodeProcess',
     'RunResult',
+    'RunningGraph',
     'exit_status',
     'last_run_dir',
     'main',
@@ -128,6 +130,65 @@ class RunResult:
     def exit_status(self) -> int:
         """The runner's exit status for this run (:func:`exit_status`)."""
         return exit_status(self.failures, self.verdict)
+
+
+@dataclass
+class RunningGraph:
+    """The nodes of a run in progress, for ``on_graph``: kill one, and start it again.
+
+    :meth:`kill` ends a node on purpose: its exit is not a failure of the run, and while the
+    plant is down the run waits for it. :meth:`restart` starts the node again with the
+    parameters it was started with (``parameters`` added on top), its parameters file and log
+    as ``<name>.<n>.yaml`` and ``<name>.<n>.log`` for the n-th restart. A restarted recorder
+    records into a new bag folder next to the first, ``bag_<n>`` (its bag folder must not
+    exist; the first one, killed mid-write, is left for ``bag_recover``). The methods may be
+    called from another thread than the run's.
+    """
+
+    nodes: dict[str, NodeProcess]
+    bag_paths: list[Path]
+    _starter: Callable[[NodeSpec, str, Mapping[str, Any]], NodeProcess]
+    restarts: dict[str, int] = field(default_factory=dict)
+    _killed: set[int] = field(default_factory=set)  # pids ended on purpose
+    _down: set[str] = field(default_factory=set)  # killed and not started again yet
+    _lock: threading.Lock = field(default_factory=threading.Lock)
+
+    def kill(self, name: str, sig: int = signal.SIGKILL) -> NodeProcess:
+        """Send ``sig`` to node ``name`` and wait for its process to end."""
+        with self._lock:
+            node = self.nodes[name]
+            self._killed.add(node.process.pid)
+            self._down.add(name)
+        node.process.send_signal(sig)
+        node.process.wait()
+        node.log_file.close()
+        return node
+
+    def restart(self, name: str, *, parameters: Mapping[str, Any] | None = None) -> NodeProcess:
+        """Start node ``name`` again; its last process must have ended."""
+        with self._lock:
+            old = self.nodes[name]
+            if old.process.poll() is None:
+                raise RuntimeError(f'{name} is still running (pid {old.process.pid})')
+            count = self.restarts.get(name, 0) + 1
+            extra = dict(parameters or {})
+            if name == 'recorder' and self.bag_paths:
+                bag = self.bag_paths[0].with_name(f'{self.bag_paths[0].name}_{count}')
+                extra.setdefault('bag_path', str(bag))
+                self.bag_paths.append(Path(extra['bag_path']))
+            node = self._starter(old.spec, f'{name}.{count}', extra)
+            self.restarts[name] = count
+            self.nodes[name] = node
+            self._down.discard(name)
+        return node
+
+    def expected_exit(self, node: NodeProcess) -> bool:
+        """True for a process that :meth:`kill` ended."""
+        return node.process.pid in self._killed
+
+    def down(self, name: str) -> bool:
+        """True while ``name`` is killed and not started again."""
+        return name in self._down
 
 
 def exit_status(failures: tuple[str, ...] | list[str], verdict: Verdict) -> int:
@@ -318,8 +379,11 @@ def _start(
     extra_readers: Mapping[str, int] | None,
     keystore: Path | None,
     counter_floor: int,
+    instance: str | None = None,
+    extra_parameters: Mapping[str, Any] | None = None,
 ) -> NodeProcess:
-    params_file = run_dir / 'params' / f'{spec.name}.yaml'
+    instance = instance or spec.name
+    params_file = run_dir / 'params' / f'{instance}.yaml'
     params_file.parent.mkdir(parents=True, exist_ok=True)
     parameters = node_parameters(
         scenario,
@@ -330,9 +394,10 @@ def _start(
         keystore=keystore,
         counter_floor=counter_floor,
     )
+    parameters.update(extra_parameters or {})
     params = {'/**': {'ros__parameters': parameters}}
     params_file.write_text(yaml.safe_dump(params, sort_keys=False))
-    log_path = run_dir / 'logs' / f'{spec.name}.log'
+    log_path = run_dir / 'logs' / f'{instance}.log'
     log_path.parent.mkdir(parents=True, exist_ok=True)
     log_file = log_path.open('wb')
     command = [
@@ -352,7 +417,11 @@ def _start(
     return NodeProcess(spec=spec, process=process, log_path=log_path, log_file=log_file)
 
 
-def _stop(node: NodeProcess, failures: list[str], *, signalled: bool = False) -> int:
+def _stop(
+    node: NodeProcess, failures: list[str], *, signalled: bool = False, killed: bool = False
+) -> int:
+    if killed:  # ended on purpose (RunningGraph.kill), not started again
+        return node.process.returncode
     if node.process.poll() is None:
         if not signalled:  # a second SIGINT would kill a node that is already shutting down
             node.process.send_signal(signal.SIGINT)
@@ -388,14 +457,17 @@ def run_scenario(
     extra_readers: Mapping[str, int] | None = None,
     live: NodeSpec | None = None,
     keystore: Path | None = None,
+    on_graph: Callable[[RunningGraph], None] | None = None,
 ) -> RunResult:
     """Run a scenario to the end; return what happened.
 
     ``extra_readers`` counts readers outside the graph per topic (a test observer) that the
     run must reach from its first sample. ``live`` (:func:`live_node`) adds the Foxglove
-    bridge to the run. A secured scenario (the default) runs with the keys of ``keystore``,
-    checked first, or else with fresh keys made for the run (in the run folder, owner-only,
-    deleted when it ends).
+    bridge to the run. ``on_graph`` is called once every node is started, with the
+    :class:`RunningGraph` (a chaos run kills and restarts nodes through it; the run then ends
+    when the last plant started has finished). A secured scenario (the default) runs with the
+    keys of ``keystore``, checked first, or else with fresh keys made for the run (in the run
+    folder, owner-only, deleted when it ends).
 
     Raises
     ------
@@ -429,6 +501,26 @@ def run_scenario(
     counter_floor = time.time_ns() // 1000
     nodes: dict[str, NodeProcess] = {}
     failures: list[str] = []
+    all_started = {s.name for s in specs}
+
+    def start_again(spec: NodeSpec, instance: str, extra: Mapping[str, Any]) -> NodeProcess:
+        return _start(
+            scenario,
+            spec,
+            run_dir=run_dir,
+            bag_path=bag_path,
+            env=env,
+            started=all_started,
+            extra_readers=extra_readers,
+            keystore=keystore,
+            counter_floor=counter_floor,  # the run's: a restarted verifier accepts the others
+            instance=instance,
+            extra_parameters=extra,
+        )
+
+    graph = RunningGraph(
+        nodes=nodes, bag_paths=[bag_path] if bag_path is not None else [], _starter=start_again
+    )
     try:
         for spec in specs:
             nodes[spec.name] = _start(
@@ -437,7 +529,7 @@ def run_scenario(
                 run_dir=run_dir,
                 bag_path=bag_path,
                 env=env,
-                started={s.name for s in specs},
+                started=all_started,
                 extra_readers=extra_readers,
                 keystore=keystore,
                 counter_floor=counter_floor,
@@ -450,14 +542,20 @@ def run_scenario(
                 )
         if on_started is not None:
             on_started(nodes)
-        plant = nodes['plant']
+        if on_graph is not None:
+            on_graph(graph)
         # Like launch's default, a node that dies is reported but does not end the run: the
         # plant and the supervisor have their own rules for a lost controller.
-        exited: set[str] = set()
-        while plant.process.poll() is None:
-            for name, node in nodes.items():
-                if name not in exited and name != 'plant' and node.process.poll() is not None:
-                    exited.add(name)
+        exited: set[int] = set()  # pids
+        while nodes['plant'].process.poll() is None or graph.down('plant'):
+            for name, node in list(nodes.items()):
+                if (
+                    node.process.pid not in exited
+                    and name != 'plant'
+                    and node.process.poll() is not None
+                    and not graph.expected_exit(node)
+                ):
+                    exited.add(node.process.pid)
                     failures.append(
                         f'{name}: exited early with code {node.process.returncode}\n{node.tail()}'
                     )
@@ -486,7 +584,12 @@ def run_scenario(
                 nodes[name].process.send_signal(signal.SIGINT)
                 signalled.add(name)
         for name in order:
-            exit_codes[name] = _stop(nodes[name], failures, signalled=name in signalled)
+            exit_codes[name] = _stop(
+                nodes[name],
+                failures,
+                signalled=name in signalled,
+                killed=graph.expected_exit(nodes[name]),
+            )
         if own_keys and keystore is not None:
             shutil.rmtree(keystore, ignore_errors=True)  # a run's keys die with the run
     result = RunResult(

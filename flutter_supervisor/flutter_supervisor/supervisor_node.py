@@ -26,6 +26,13 @@ status answers the new plant's samples, a switch not yet requested of the STR is
 from the new plant's flight conditions, and the plant's refusal counts add up over the
 plants. What happened to the flight stays done: a stores release already sent and a
 mode switch already requested are not repeated, and a divergence verdict stays.
+
+**A restarted STR** starts in its start-up mode (FIXED_GAIN in the scenarios). Once the STR
+has answered in ADAPTIVE, a FIXED_GAIN command is a new STR (in a secured run nobody else can
+switch it back). The supervisor logs it and times the adaptive switch again, as for the first
+STR: ``event_lead_samples`` after that command when V/Vf is at the onset already, else from
+the flight conditions. The restarted STR thus answers in fixed gain first, while its estimator
+takes the new samples, and is switched by the same checked request as the first.
 """
 
 from __future__ import annotations
@@ -186,6 +193,8 @@ class SupervisorNode(LoggedParameterChanges, Node):
         self._mode_request_sent = 0.0  # time.monotonic() of the last request
         self._mode_future = None  # the request whose answer counts (a resend supersedes)
         self._mode_switched = False
+        self._adaptive_seen = False  # the STR answered in ADAPTIVE since the last switch
+        self._str_restarts = 0  # STRs seen back in fixed gain after an adaptive one
         self._health = Health.OK
         self._lost = False
         try:  # the keystore of a secured run: a bad one stops the supervisor at start
@@ -310,6 +319,10 @@ class SupervisorNode(LoggedParameterChanges, Node):
             return  # not the STR's: counted, reported by _watch_graph; not fed to the watch
         self._watch.on_command(msg.saturated)
         self._str_mode = msg.mode
+        if msg.mode == AileronCommand.MODE_ADAPTIVE:
+            self._adaptive_seen = True
+        elif msg.mode == AileronCommand.MODE_FIXED_GAIN and self._adaptive_seen:
+            self._take_up_restarted_str(msg.sample_sequence)
         edge = self._fallback.update(msg.fallback)
         if edge is Edge.RAISED:
             self._event(
@@ -392,6 +405,22 @@ class SupervisorNode(LoggedParameterChanges, Node):
             + ('; the adaptive switch is timed again' if timed_again else '')
         )
         self._publish_diagnostics()
+
+    def _take_up_restarted_str(self, sample: int) -> None:
+        """The STR answers in fixed gain after it was adaptive: a restarted STR, switch it again."""
+        self._str_restarts += 1
+        self._adaptive_seen = False
+        self._mode_switched = self._switch_failed = self._mode_request_pending = False
+        self._mode_future = None
+        at_onset = 0.0 < self._onset_ratio <= self._speed_ratio
+        self._switch_sample = sample + self._lead if at_onset else None
+        self.get_logger().warning(
+            f'STR back in FIXED_GAIN at sample {sample} after ADAPTIVE (restarted, '
+            f'{self._str_restarts} so far): the adaptive switch is timed again'
+            + (f', for sample {self._switch_sample}' if at_onset else '')
+        )
+        if self._onset_ratio > 0.0:
+            self._retry_timer.reset()  # cancelled once the first switch was settled
 
     def _onset_sample(self, index: int, speed_ratio: float) -> int | None:
         """The sample at which V reaches the onset speed, once it is known well enough ahead.
@@ -623,6 +652,7 @@ class SupervisorNode(LoggedParameterChanges, Node):
                 KeyValue(key='unexpected_publishers', value=str(self._intrusions.intruders)),
                 KeyValue(key='refused_control_messages', value=str(self._refusals())),
                 KeyValue(key='plant_restarts', value=str(self._restarts.restarts)),
+                KeyValue(key='str_restarts', value=str(self._str_restarts)),
                 KeyValue(key='failed_writes', value=str(self._failed_writes())),
             ],
         )
