@@ -66,8 +66,9 @@ _FIRST_SAMPLE_TIMEOUT_S = 60.0
 SPEED_RATIOS = (1.3, 1.05)
 #: Trials of these nodes fly this much longer [s]: the restarted STR's start-up (2.4 s measured
 #: on the loaded machine), ``event_lead_samples`` (0.5 s) to its adaptive switch, then a second
-#: to judge the loop; the restarted supervisor's start-up (3.3 s measured).
-EXTRA_FLIGHT_S = {'str': 2.0, 'supervisor': 1.5}
+#: to judge the loop; the restarted supervisor's start-up (3.3 s measured), the recorder's
+#: (1.8 s).
+EXTRA_FLIGHT_S = {'str': 2.0, 'supervisor': 1.5, 'recorder': 0.5}
 
 
 @dataclass(frozen=True)
@@ -90,9 +91,9 @@ def plan_trials(
     *,
     seed: int,
     nodes: Sequence[str] = CHAOS_NODES,
-    kill_window: tuple[float, float] = (1.0, 2.0),
+    kill_window: tuple[float, float] = (0.8, 1.8),
     restart_delay: float = 0.5,
-    duration: float = 5.0,
+    duration: float = 4.5,
     speeds: Sequence[float] = SPEED_RATIOS,
 ) -> list[TrialSpec]:
     """``trials`` trials cycling through ``nodes``, kill instants uniform in ``kill_window``.
