@@ -302,7 +302,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument(
         '--duration',
         type=float,
-        default=5.0,
+        default=4.5,
         help='run length [s]; longer for some nodes (EXTRA_FLIGHT_S)',
     )
     parser.add_argument('--restart-delay', type=float, default=0.5, help='[s]')
