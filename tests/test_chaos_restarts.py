@@ -5,7 +5,9 @@ real-time run at 1.05 Vf (the open loop doubles its amplitude every 2.4 s, so a 
 comes in time), the node killed 1.0 s into the flight and started again 0.3 s later, measured
 from the run's bags. A trial takes 15-25 s of wall time on the loaded 2-core machine, 10 s of
 it the shutdown: every writer waits 5 s for the acknowledgements of the killed node's reader,
-which stays matched until its participant's lease ends.
+which stays matched until its participant's lease ends. The runs are long enough for a
+restarted node's start-up at a load of up to about 4 (docs/chaos.md: at 10, a restart can take
+more than 6 s).
 """
 
 from __future__ import annotations
@@ -52,7 +54,7 @@ def _trial(node: str, duration: float, tmp_path: Path, env: dict, domain: int) -
 def test_a_killed_str_is_detected_made_safe_and_restarts_in_fixed_gain(
     ros_domain: int, ros_env: dict, tmp_path: Path
 ) -> None:
-    m = _trial('str', 5.5, tmp_path, ros_env, ros_domain).metrics
+    m = _trial('str', 6.5, tmp_path, ros_env, ros_domain).metrics
     # The plant holds from its first miss (one sample: the answer's deadline).
     assert m.plant_detect == 1, m
     # The supervisor declares the loss after controller_loss_samples (a supervisor that never
@@ -90,7 +92,7 @@ def test_a_restarted_plant_is_taken_up_by_the_str_and_the_supervisor(
 def test_a_restarted_supervisor_rejoins_and_the_loop_is_unaffected(
     ros_domain: int, ros_env: dict, tmp_path: Path
 ) -> None:
-    m = _trial('supervisor', 5.5, tmp_path, ros_env, ros_domain).metrics
+    m = _trial('supervisor', 6.5, tmp_path, ros_env, ros_domain).metrics
     assert math.isfinite(m.rejoin_s), m
     assert m.recovered, m
     assert m.intrusion_events == 0, m  # the restarted supervisor is not taken for an intruder
@@ -101,7 +103,7 @@ def test_a_restarted_supervisor_rejoins_and_the_loop_is_unaffected(
 def test_a_killed_recorder_bag_is_recovered_and_the_restart_records_into_a_second_bag(
     ros_domain: int, ros_env: dict, tmp_path: Path
 ) -> None:
-    outcome = _trial('recorder', 4.0, tmp_path, ros_env, ros_domain)
+    outcome = _trial('recorder', 5.0, tmp_path, ros_env, ros_domain)
     m = outcome.metrics
     assert m.bag_recovered == 1.0, m
     assert (outcome.run_dir / 'bag_1' / 'metadata.yaml').is_file()
