@@ -5,9 +5,9 @@ real-time run at 1.05 Vf (the open loop doubles its amplitude every 2.4 s, so a 
 comes in time), the node killed 1.0 s into the flight and started again 0.3 s later, measured
 from the run's bags. A trial takes 15-25 s of wall time on the loaded 2-core machine, 10 s of
 it the shutdown: every writer waits 5 s for the acknowledgements of the killed node's reader,
-which stays matched until its participant's lease ends. The runs are long enough for a
-restarted node's start-up at a load of up to about 4 (docs/chaos.md: at 10, a restart can take
-more than 6 s).
+which stays matched until its participant's lease ends. A run ends 1.5 s after the restarted
+node is back (``end_on_rejoin``), so its length follows the restart's start-up (1-3 s at a
+load below 4, more than 6 s at 10: docs/chaos.md).
 """
 
 from __future__ import annotations
@@ -32,6 +32,10 @@ SPEED_RATIO = 1.05
 #: more than 10 samples without a command) and the plant zeroes (loss_after_samples = 10).
 LOSS_SAMPLES = 10
 LEAD_SAMPLES = 50  # the supervisor's event_lead_samples: fixed gain before adaptive
+#: The run ends this long after the restarted node is back (an STR: adaptive again), at the
+#: latest at the trial's duration: as long as the restart needs, whatever the load.
+END_AFTER_REJOIN_S = 1.5
+MAX_DURATION_S = 20.0
 
 
 def _trial(node: str, duration: float, tmp_path: Path, env: dict, domain: int) -> TrialOutcome:
@@ -45,7 +49,9 @@ def _trial(node: str, duration: float, tmp_path: Path, env: dict, domain: int) -
         speed_ratio=SPEED_RATIO,
         seed=7,
     )
-    outcome = run_trial(spec, output_root=tmp_path, env=env, domain_id=domain)
+    outcome = run_trial(
+        spec, output_root=tmp_path, env=env, domain_id=domain, end_on_rejoin=END_AFTER_REJOIN_S
+    )
     assert outcome.record is not None, outcome.metrics.notes
     return outcome
 
@@ -54,7 +60,7 @@ def _trial(node: str, duration: float, tmp_path: Path, env: dict, domain: int) -
 def test_a_killed_str_is_detected_made_safe_and_restarts_in_fixed_gain(
     ros_domain: int, ros_env: dict, tmp_path: Path
 ) -> None:
-    m = _trial('str', 6.5, tmp_path, ros_env, ros_domain).metrics
+    m = _trial('str', MAX_DURATION_S, tmp_path, ros_env, ros_domain).metrics
     # The plant holds from its first miss (one sample: the answer's deadline).
     assert m.plant_detect == 1, m
     # The supervisor declares the loss after controller_loss_samples (a supervisor that never
@@ -78,7 +84,7 @@ def test_a_killed_str_is_detected_made_safe_and_restarts_in_fixed_gain(
 def test_a_restarted_plant_is_taken_up_by_the_str_and_the_supervisor(
     ros_domain: int, ros_env: dict, tmp_path: Path
 ) -> None:
-    m = _trial('plant', 3.0, tmp_path, ros_env, ros_domain).metrics
+    m = _trial('plant', MAX_DURATION_S, tmp_path, ros_env, ros_domain).metrics
     assert math.isfinite(m.rejoin_s), m
     # The STR answers the new plant (sequence from 0) from its first samples on; the
     # supervisor counts the restart and answers its samples.
@@ -92,7 +98,7 @@ def test_a_restarted_plant_is_taken_up_by_the_str_and_the_supervisor(
 def test_a_restarted_supervisor_rejoins_and_the_loop_is_unaffected(
     ros_domain: int, ros_env: dict, tmp_path: Path
 ) -> None:
-    m = _trial('supervisor', 6.5, tmp_path, ros_env, ros_domain).metrics
+    m = _trial('supervisor', MAX_DURATION_S, tmp_path, ros_env, ros_domain).metrics
     assert math.isfinite(m.rejoin_s), m
     assert m.recovered, m
     assert m.intrusion_events == 0, m  # the restarted supervisor is not taken for an intruder
@@ -103,7 +109,7 @@ def test_a_restarted_supervisor_rejoins_and_the_loop_is_unaffected(
 def test_a_killed_recorder_bag_is_recovered_and_the_restart_records_into_a_second_bag(
     ros_domain: int, ros_env: dict, tmp_path: Path
 ) -> None:
-    outcome = _trial('recorder', 5.0, tmp_path, ros_env, ros_domain)
+    outcome = _trial('recorder', MAX_DURATION_S, tmp_path, ros_env, ros_domain)
     m = outcome.metrics
     assert m.bag_recovered == 1.0, m
     assert (outcome.run_dir / 'bag_1' / 'metadata.yaml').is_file()

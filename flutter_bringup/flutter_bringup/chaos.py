@@ -23,6 +23,7 @@ from __future__ import annotations
 import argparse
 import os
 import shutil
+import signal
 import sys
 import tempfile
 import threading
@@ -42,8 +43,8 @@ from flutter_bringup.chaos_analysis import KillRecord, TrialMetrics, analyse_tri
 from flutter_bringup.domains import DEFAULT_DOMAINS, acquire_domain, isolated_env
 from flutter_bringup.runner import RunningGraph, run_scenario
 from flutter_bringup.scenario import find_scenario, load_scenario
-from flutter_msgs.msg import ModalSensorSample
-from flutter_node_common.graph import MODAL_SENSOR
+from flutter_msgs.msg import AileronCommand, ModalSensorSample, SupervisorStatus
+from flutter_node_common.graph import AILERON_COMMAND, MODAL_SENSOR, SUPERVISOR_STATUS
 
 if TYPE_CHECKING:
     from collections.abc import Sequence
@@ -61,6 +62,9 @@ CHAOS_NODES = ('plant', 'str', 'supervisor', 'recorder')
 #: A restarted plant flies at least this long [s], so that its take-up can be judged.
 MIN_RESTARTED_FLIGHT_S = 2.0
 _FIRST_SAMPLE_TIMEOUT_S = 60.0
+#: A restarted recorder's bag holds its first chunk once its file is this large [bytes] (the
+#: header and schemas take less, a chunk of the graph's 100 Hz topics more).
+_FIRST_CHUNK_BYTES = 16 * 1024
 #: The paper's case 1 (1.3 Vf: the open loop doubles its amplitude every 0.41 s) and a speed
 #: just above flutter (1.05 Vf: every 2.4 s), where an STR restart can come in time.
 SPEED_RATIOS = (1.3, 1.05)
@@ -127,7 +131,8 @@ class SensorWatch:
     """Follows ``modal_sensor`` from this process: when the flight starts, and its samples.
 
     Best effort, so that the plant's reliable writer never waits for it; a sample it misses
-    costs nothing but a coarser record.
+    costs nothing but a coarser record. It also notes the newest ADAPTIVE command (stamp) and
+    the newest supervisor status (arrival), for :func:`run_trial`'s ``end_on_rejoin``.
     """
 
     def __init__(self, domain_id: int, namespace: str) -> None:
@@ -140,8 +145,14 @@ class SensorWatch:
         self._executor.add_node(self._node)
         self.samples: list[tuple[int, int]] = []  # (sequence, stamp [ns])
         self.started = threading.Event()
+        self.adaptive_ns = 0  # stamp of the newest ADAPTIVE command
+        self.status_ns = 0  # arrival (system clock) of the newest supervisor status
         qos = QoSProfile(depth=200, reliability=ReliabilityPolicy.BEST_EFFORT)
         self._node.create_subscription(ModalSensorSample, MODAL_SENSOR.name, self._on_sample, qos)
+        self._node.create_subscription(AileronCommand, AILERON_COMMAND.name, self._on_command, qos)
+        self._node.create_subscription(
+            SupervisorStatus, SUPERVISOR_STATUS.name, self._on_status, qos
+        )
         self._stop = threading.Event()
         self._thread = threading.Thread(target=self._spin, daemon=True)
         self._thread.start()
@@ -150,6 +161,29 @@ class SensorWatch:
         stamp = int(msg.header.stamp.sec) * 1_000_000_000 + int(msg.header.stamp.nanosec)
         self.samples.append((int(msg.sequence), stamp))
         self.started.set()
+
+    def _on_command(self, msg: AileronCommand) -> None:
+        if msg.mode == AileronCommand.MODE_ADAPTIVE:
+            stamp = msg.header.stamp
+            self.adaptive_ns = int(stamp.sec) * 1_000_000_000 + int(stamp.nanosec)
+
+    def _on_status(self, msg: SupervisorStatus) -> None:
+        self.status_ns = time.time_ns()
+
+    def rejoined(self, node: str, since_ns: int, bag: Path | None) -> bool:
+        """True once the node restarted at ``since_ns`` is back at work, as seen from here.
+
+        STR: an ADAPTIVE command again; plant: a sample; supervisor: a status; recorder:
+        its first chunk in ``bag``.
+        """
+        if node == 'str':
+            return self.adaptive_ns > since_ns
+        if node == 'plant':
+            return bool(self.samples) and self.samples[-1][1] > since_ns
+        if node == 'supervisor':
+            return self.status_ns > since_ns
+        files = list(bag.glob('*.mcap')) if bag is not None and bag.is_dir() else []
+        return any(f.stat().st_size > _FIRST_CHUNK_BYTES for f in files)
 
     def _spin(self) -> None:
         while not self._stop.is_set() and self._context.ok():
@@ -186,8 +220,15 @@ def run_trial(
     env: dict[str, str],
     domain_id: int,
     overrides: dict[str, object] | None = None,
+    end_on_rejoin: float | None = None,
 ) -> TrialOutcome:
-    """Run one trial in the domain of ``env`` (``domain_id``) and measure it."""
+    """Run one trial in the domain of ``env`` (``domain_id``) and measure it.
+
+    With ``end_on_rejoin`` the run ends (SIGINT to the plant) that many seconds after the
+    restarted node is back at work (:meth:`SensorWatch.rejoined`), or at the scenario's end if
+    that comes first: a run as long as the restart needs, whatever the machine's load. By
+    default it flies to the scenario's end (the campaign).
+    """
     scenario = load_scenario(
         find_scenario(spec.scenario),
         overrides={
@@ -226,6 +267,17 @@ def run_trial(
         restart_ns = time.time_ns()
         graph.restart(spec.node, parameters=parameters)
         done.append(KillRecord(spec.node, kill_ns, restart_ns, watch.newest_before(kill_ns)))
+        if end_on_rejoin is None:
+            return
+        bag = graph.bag_paths[-1] if graph.bag_paths else None
+        while not watch.rejoined(spec.node, restart_ns, bag):
+            if graph.nodes['plant'].process.poll() is not None:
+                return  # the run ended first
+            time.sleep(0.05)
+        time.sleep(end_on_rejoin)
+        plant = graph.nodes['plant'].process
+        if plant.poll() is None:
+            plant.send_signal(signal.SIGINT)
 
     started = time.monotonic()
     try:
