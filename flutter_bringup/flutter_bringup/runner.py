@@ -45,7 +45,7 @@ from flutter_bringup.scenario import (
 from flutter_bringup.wiring import GATED_WRITERS, expected_reader_nodes, expected_readers
 from flutter_core.str_parameters import PUBLISHED_SAMPLE_RATE
 from flutter_node_common.authentication import IDENTITIES, KeystoreError, load_keys, write_keystore
-from flutter_node_common.graph import MODAL_SENSOR
+from flutter_node_common.graph import CONTROL_QOS_ENV, MODAL_SENSOR
 from flutter_node_common.message_auth import COUNTER_FLOOR_PARAMETER, KEYSTORE_PARAMETER
 from flutter_node_common.readers import (
     EXPECTED_READER_NODES,
@@ -295,13 +295,19 @@ def viewer_readers() -> dict[str, int]:
 
 
 def node_environment(scenario: Scenario, spec: NodeSpec, env: dict[str, str]) -> dict[str, str]:
-    """The environment of one node's process: ``env`` plus its real-time priority, if any.
+    """The environment of one node's process: ``env``, the run's control QoS, its priority.
+
+    The control QoS (``CONTROL_QOS_ENV``, read by ``flutter_node_common.graph.qos_for``) is
+    the scenario's for every node, whatever the runner's own environment says: every process
+    of a run keeps the same history on the deadline path, and the recorder stores what the
+    nodes offered.
 
     SCHED_FIFO serves deadlines. A lockstep run has none and takes all the CPU it can get:
     there FIFO would only starve the nodes left on the default scheduler (seen: with the
     supervisor on FIFO too, the recorder lost 1042 of 1201 samples of a lockstep run).
     """
     env = {k: v for k, v in env.items() if k != REALTIME_PRIORITY_ENV}
+    env[CONTROL_QOS_ENV] = scenario.control_qos.value
     if spec.realtime_priority is not None and not scenario.lockstep:
         env[REALTIME_PRIORITY_ENV] = str(spec.realtime_priority)
     return env

@@ -20,10 +20,12 @@ import yaml
 from ament_index_python.packages import PackageNotFoundError, get_package_share_directory
 
 from flutter_bringup.declared import ParameterCheckError, check_parameters
+from flutter_node_common.graph import ControlQos
 from flutter_node_common.message_auth import COUNTER_FLOOR_PARAMETER, KEYSTORE_PARAMETER
 from flutter_node_common.readers import EXPECTED_READER_NODES, EXPECTED_READERS
 
 __all__ = [
+    'CONTROL_QOS_DEFAULTS',
     'EXPECTATIONS',
     'RUNNER_SET',
     'NodeSpec',
@@ -37,6 +39,14 @@ __all__ = [
 EXPECTATIONS = ('stable', 'diverged')
 #: The run setting ``security``: the first is the default.
 SECURITY_MODES = ('secured', 'unsecured')
+#: The run setting ``control_qos`` when the scenario does not set it, by ``lockstep``
+#: (docs/network-faults.md, "Decision"). Lockstep needs every sample: KEEP_LAST 1 is refused
+#: there. Real time on one host (shared memory) loses no packet, and KEEP_ALL keeps the bag
+#: complete; KEEP_LAST 1 is for runs across a lossy network.
+CONTROL_QOS_DEFAULTS: dict[bool, ControlQos] = {
+    True: ControlQos.RELIABLE_KEEP_ALL,
+    False: ControlQos.RELIABLE_KEEP_ALL,
+}
 _DEFAULTS: dict[str, Any] = {
     'name': None,  # the file name without .yaml
     'description': '',
@@ -48,6 +58,9 @@ _DEFAULTS: dict[str, Any] = {
     # secured: the runner makes a per-run keystore and the control path is authenticated
     # (docs/security.md); unsecured: the open graph, as a node started by hand.
     'security': SECURITY_MODES[0],
+    # The deadline path's history (flutter_node_common.graph.ControlQos), passed to every
+    # node; None: CONTROL_QOS_DEFAULTS[lockstep].
+    'control_qos': None,
 }
 _TOP_LEVEL = (*_DEFAULTS, 'nodes')
 _NODE_KEYS = ('package', 'executable', 'realtime_priority', 'parameters')
@@ -102,6 +115,8 @@ class Scenario:
     expect: str = EXPECTATIONS[0]
     #: ``secured`` (authenticated control path, the default) or ``unsecured``.
     security: str = SECURITY_MODES[0]
+    #: The deadline path's history, the same in every node of the run.
+    control_qos: ControlQos = ControlQos.RELIABLE_KEEP_ALL
 
     def node(self, name: str) -> NodeSpec | None:
         """The node called ``name``, if the scenario has it."""
@@ -191,11 +206,29 @@ def _run_settings(path: Path, raw: dict[str, Any]) -> dict[str, Any]:
             f'{path}: security must be one of {", ".join(SECURITY_MODES)}, '
             f'got {settings["security"]!r}'
         )
+    settings['control_qos'] = _control_qos(path, settings['control_qos'], settings['lockstep'])
     if settings['expect'] not in EXPECTATIONS:
         raise ScenarioError(
             f'{path}: expect must be one of {", ".join(EXPECTATIONS)}, got {settings["expect"]!r}'
         )
     return settings
+
+
+def _control_qos(path: Path, value: Any, lockstep: bool) -> str:
+    """The run setting ``control_qos``, checked against ``lockstep`` (its name, as run)."""
+    if value is None:
+        return CONTROL_QOS_DEFAULTS[lockstep].value
+    known = ', '.join(c.value for c in ControlQos)
+    if not isinstance(value, str) or value not in {c.value for c in ControlQos}:
+        raise ScenarioError(f'{path}: control_qos must be one of {known}, got {value!r}')
+    if lockstep and value != ControlQos.RELIABLE_KEEP_ALL.value:
+        raise ScenarioError(
+            f'{path}: control_qos {value} with lockstep: a lockstep plant waits for the '
+            f'command to every sample, and KEEP_LAST 1 may replace a sample that was not '
+            f'delivered yet (the run would stall until the lockstep watchdog); use '
+            f'{ControlQos.RELIABLE_KEEP_ALL.value}, or lockstep: false'
+        )
+    return value
 
 
 def _node(
@@ -300,4 +333,5 @@ def load_scenario(path: Path, *, overrides: dict[str, Any] | None = None) -> Sce
         text=_as_run(path, settings, nodes, overrides),
         expect=settings['expect'],
         security=settings['security'],
+        control_qos=ControlQos(settings['control_qos']),
     )

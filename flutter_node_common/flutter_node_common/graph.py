@@ -15,12 +15,23 @@ QoS rationale:
 * state and events (flight condition, stores release, supervisor events): RELIABLE,
   TRANSIENT_LOCAL, KEEP_LAST 20, so a late joiner (a recorder or a restarted node) gets the
   current state and the recent events.
+
+The control QoS of a run (:class:`ControlQos`, docs/network-faults.md): the history of the
+deadline path (``modal_sensor`` and ``aileron_command``, :data:`DEADLINE_PATH`) is KEEP_ALL,
+or KEEP_LAST 1 where a lossy network would otherwise hold every later sample back behind a
+lost one (head-of-line blocking). Every process of a run must agree on it, so it is read from
+the environment (:data:`CONTROL_QOS_ENV`), which the scenario runner sets for every node from
+the run setting ``control_qos``, and which a shell exports once for nodes started by hand.
+Unset, it is KEEP_ALL. History plays no part in QoS matching: a process on the other choice
+still matches, it only keeps a different history.
 """
 
 from __future__ import annotations
 
+import copy
+import os
 from enum import Enum
-from typing import NamedTuple
+from typing import TYPE_CHECKING, NamedTuple
 
 from rclpy.qos import (
     DurabilityPolicy,
@@ -29,9 +40,15 @@ from rclpy.qos import (
     ReliabilityPolicy,
 )
 
+if TYPE_CHECKING:
+    from collections.abc import Mapping
+
 __all__ = [
     'AILERON_COMMAND',
     'CLOCK_TOPIC',
+    'CONTROL_QOS_ENV',
+    'DEADLINE_PATH',
+    'DEFAULT_CONTROL_QOS',
     'DIAGNOSTICS_TOPIC',
     'FLIGHT_CONDITION',
     'MODAL_SENSOR',
@@ -44,8 +61,11 @@ __all__ = [
     'SUPERVISOR_EVENTS',
     'SUPERVISOR_STATUS',
     'TOPICS',
+    'ControlQos',
+    'ControlQosError',
     'QosClass',
     'TopicSpec',
+    'control_qos',
     'qos_for',
 ]
 
@@ -56,6 +76,59 @@ class QosClass(Enum):
     CONTROL = 'control'
     TELEMETRY = 'telemetry'
     STATE = 'state'
+
+
+class ControlQos(Enum):
+    """The history of the deadline path (:data:`DEADLINE_PATH`), one choice per run.
+
+    Both are RELIABLE and VOLATILE. ``RELIABLE_KEEP_ALL`` keeps every sample until every
+    reader has it: lockstep needs it, and the bag is complete. ``RELIABLE_KEEP_LAST_1`` lets
+    a newer sample replace one not yet delivered: under packet loss the deadline misses stay
+    at the network's own loss, and a slow reader (the recorder) may lose samples, which show
+    as sequence gaps in the bag.
+    """
+
+    RELIABLE_KEEP_ALL = 'reliable_keep_all'
+    RELIABLE_KEEP_LAST_1 = 'reliable_keep_last_1'
+
+
+class ControlQosError(ValueError):
+    """A control QoS name that is not one of :class:`ControlQos`."""
+
+
+#: The environment variable every process of a run reads its :class:`ControlQos` from.
+CONTROL_QOS_ENV = 'FLUTTER_CONTROL_QOS'
+#: The choice when :data:`CONTROL_QOS_ENV` is unset or empty.
+DEFAULT_CONTROL_QOS = ControlQos.RELIABLE_KEEP_ALL
+
+
+def control_qos(env: Mapping[str, str] | None = None) -> ControlQos:
+    """Return the control QoS of this process: :data:`CONTROL_QOS_ENV` in ``env``.
+
+    Parameters
+    ----------
+    env : Mapping, optional
+        The environment to read (default: ``os.environ``).
+
+    Returns
+    -------
+    ControlQos
+        The choice, or :data:`DEFAULT_CONTROL_QOS` when the variable is unset or empty.
+
+    Raises
+    ------
+    ControlQosError
+        The variable names no :class:`ControlQos`.
+    """
+    value = (os.environ if env is None else env).get(CONTROL_QOS_ENV, '').strip()
+    if not value:
+        return DEFAULT_CONTROL_QOS
+    try:
+        return ControlQos(value)
+    except ValueError:
+        known = ', '.join(c.value for c in ControlQos)
+        msg = f'{CONTROL_QOS_ENV}={value!r}: not a control QoS (one of {known})'
+        raise ControlQosError(msg) from None
 
 
 _PROFILES = {
@@ -147,11 +220,33 @@ TOPICS: tuple[TopicSpec, ...] = (
     DIAGNOSTICS_TOPIC,
     CLOCK_TOPIC,
 )
+#: The topics whose history :class:`ControlQos` sets: the round trip the plant's deadline is on.
+DEADLINE_PATH: tuple[TopicSpec, ...] = (MODAL_SENSOR, AILERON_COMMAND)
 
 RELEASE_STORES_SERVICE = 'release_stores'  # flutter_msgs/srv/ReleaseStores, served by supervisor
 SET_CONTROLLER_MODE_SERVICE = 'set_controller_mode'  # flutter_msgs/srv/SetControllerMode, STR
 
 
-def qos_for(topic: TopicSpec) -> QoSProfile:
-    """Return the QoS profile of a topic of the graph."""
-    return _PROFILES[topic.qos]
+def qos_for(topic: TopicSpec, *, control: ControlQos | None = None) -> QoSProfile:
+    """Return the QoS profile of a topic of the graph (a copy, the caller's to change).
+
+    Parameters
+    ----------
+    topic : TopicSpec
+        A topic of the graph.
+    control : ControlQos, optional
+        The control QoS for a topic of :data:`DEADLINE_PATH` (default: :func:`control_qos`,
+        this process's). Other topics ignore it.
+
+    Returns
+    -------
+    QoSProfile
+        The profile to create the topic's publisher or subscription with.
+    """
+    profile = copy.copy(_PROFILES[topic.qos])
+    if topic in DEADLINE_PATH:
+        choice = control_qos() if control is None else control
+        if choice is ControlQos.RELIABLE_KEEP_LAST_1:
+            profile.history = HistoryPolicy.KEEP_LAST
+            profile.depth = 1
+    return profile
