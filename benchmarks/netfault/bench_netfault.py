@@ -13,6 +13,11 @@ measured on the same (shared, noisy) machine in the same minutes. Usage, as root
     python benchmarks/netfault/bench_netfault.py                 # every case, 60 s each
     python benchmarks/netfault/bench_netfault.py --seconds 20 --cases ref loss5
     python benchmarks/netfault/bench_netfault.py --figure docs/network-faults/round-trip.png
+    python benchmarks/netfault/bench_netfault.py --seconds 30 --cases loss1 loss5 loss20 \
+        --control-qos reliable_keep_all reliable_keep_last_1   # the two control QoS
+
+With ``--control-qos`` every case runs once per choice (the scenario's run setting
+``control_qos``, which the runner passes to every node); the references run with the first.
 
 Latency and deadline misses are the plant's own (its ``latency_log``, read the way
 ``benchmarks/bench_loop.py`` reads it): round trip from writing y_t to receiving the command
@@ -46,13 +51,23 @@ from impairment import Impairment
 from namespaces import NamespacePair, wrapper_script
 from relay import ADDRESS_A, ADDRESS_B
 
+from flutter_analysis.bagdata import load_run
+from flutter_analysis.errors import AnalysisError
 from flutter_bringup import runner
 from flutter_bringup.scenario import find_scenario, load_scenario
+from flutter_node_common.graph import ControlQos
 
 if TYPE_CHECKING:
     from collections.abc import Iterator
 
-__all__ = ['CASES', 'CaseResult', 'GraphCase', 'run_graph_case']
+__all__ = [
+    'CASES',
+    'BagCompleteness',
+    'CaseResult',
+    'GraphCase',
+    'bag_completeness',
+    'run_graph_case',
+]
 
 RELAY = Path(__file__).resolve().parent / 'relay.py'
 _NOTHING = {'data_user': 0, 'data_user_repairs': 0, 'dropped': 0, 'packets': 0}
@@ -83,6 +98,41 @@ CASES = {
 }
 
 
+@dataclass(frozen=True)
+class BagCompleteness:
+    """What of the run reached the bag."""
+
+    #: Sensor samples in the bag, and the samples missing between the first and the last.
+    sensor_recorded: int
+    sensor_in_gaps: int
+    gaps: int
+    #: Sensor rows with a recorded command.
+    commands_recorded: int
+
+    def describe(self, samples: int) -> str:
+        """``recorded / samples, lost in N gaps, commands`` for a table cell."""
+        return (
+            f'{self.sensor_recorded} / {samples}; {self.sensor_in_gaps} in {self.gaps} gaps; '
+            f'{self.commands_recorded} commands'
+        )
+
+
+def bag_completeness(bag_path: Path | None) -> BagCompleteness | None:
+    """The bag's sensor samples, sequence gaps and commands (None: no readable bag)."""
+    if bag_path is None or not bag_path.is_dir():
+        return None
+    try:
+        run = load_run(bag_path)
+    except AnalysisError:
+        return None
+    return BagCompleteness(
+        sensor_recorded=int(run.recorded.sum()),
+        sensor_in_gaps=sum(g.count for g in run.sequence_gaps),
+        gaps=len(run.sequence_gaps),
+        commands_recorded=int(run.answered.sum()),
+    )
+
+
 @dataclass
 class CaseResult:
     """What one run measured."""
@@ -101,6 +151,8 @@ class CaseResult:
     supervisor_notes: list[str]
     load: tuple[float, float]
     cpu: dict[str, float] = field(default_factory=dict)
+    control_qos: ControlQos = ControlQos.RELIABLE_KEEP_ALL
+    bag: BagCompleteness | None = None
 
     @property
     def miss_percent(self) -> float:
@@ -224,9 +276,10 @@ def run_graph_case(
     record: bool = True,
     seed: int = 1,
     relay_fifo: int | None = 80,
+    control_qos: ControlQos = ControlQos.RELIABLE_KEEP_ALL,
 ) -> CaseResult:
     """One real-time run of the graph across the relay under ``case``'s faults."""
-    slug = re.sub(r'[^a-z0-9]+', '-', case.label.lower()).strip('-')
+    slug = re.sub(r'[^a-z0-9]+', '-', f'{case.label} {control_qos.value}'.lower()).strip('-')
     folder = out / slug
     folder.mkdir(parents=True, exist_ok=True)
     timing_path = folder / 'timing.npz'
@@ -237,6 +290,7 @@ def run_graph_case(
             'lockstep': False,
             'plant.sample_rate': 100.0,
             'plant.latency_log': str(timing_path),
+            'control_qos': control_qos.value,
         },
     )
     load_before = os.getloadavg()[0]
@@ -289,6 +343,8 @@ def run_graph_case(
         supervisor_notes=_supervisor_notes(read('supervisor')),
         load=(load_before, os.getloadavg()[0]),
         cpu=cpu.percent() if cpu.end else {},
+        control_qos=control_qos,
+        bag=bag_completeness(result.bag_path),
     )
 
 
@@ -302,11 +358,13 @@ def _row(r: CaseResult, reference: CaseResult | None) -> str:
     a, b = r.relay['a_to_b'], r.relay['b_to_a']
     writes = sum(r.failed_writes.values())
     period_max = r.period_error_ms.max() if r.period_error_ms.size else np.nan
+    bag = r.bag.describe(r.samples) if r.bag is not None else 'no bag'
     return (
-        f'| {r.case.label} | {r.samples} | {r.misses} ({r.miss_percent:.2f} %) | '
+        f'| {r.case.label} | {r.control_qos.value} | {r.samples} | '
+        f'{r.misses} ({r.miss_percent:.2f} %) | '
         f'{r.late_commands} | {p50:.2f} / {p99:.2f} / {p999:.2f} / {lat.max():.1f} | {ratio} | '
         f'{period_max:.1f} | {writes} / {r.str_summary["write_failures"]} | '
-        f'{r.str_summary["lost_in_gaps"]} | '
+        f'{r.str_summary["lost_in_gaps"]} | {bag} | '
         f'{a["packets"]} / {a["dropped"]} / {a["data_user"]} / {a["data_user_repairs"]} | '
         f'{b["packets"]} / {b["dropped"]} / {b["data_user"]} / {b["data_user_repairs"]} | '
         f'{r.load[0]:.1f}–{r.load[1]:.1f} |'
@@ -314,12 +372,17 @@ def _row(r: CaseResult, reference: CaseResult | None) -> str:
 
 
 HEADER = (
-    '| case | samples | deadline misses | late commands | round trip p50 / p99 / p99.9 / max'
-    ' [ms] | p50 / p99 vs reference | max tick error [ms] | failed writes plant / STR |'
-    ' STR: samples lost in gaps | plant→ctrl packets / dropped / user DATA / repairs |'
+    '| case | control QoS | samples | deadline misses | late commands |'
+    ' round trip p50 / p99 / p99.9 / max [ms] | p50 / p99 vs reference | max tick error [ms] |'
+    ' failed writes plant / STR | STR: samples lost in gaps |'
+    ' bag: sensor recorded; lost in gaps; commands |'
+    ' plant→ctrl packets / dropped / user DATA / repairs |'
     ' ctrl→plant packets / dropped / user DATA / repairs | load (1 min) |\n'
-    '|---|---|---|---|---|---|---|---|---|---|---|---|'
+    '|---|---|---|---|---|---|---|---|---|---|---|---|---|---|'
 )
+
+
+_SHORT = {ControlQos.RELIABLE_KEEP_ALL: 'KEEP_ALL', ControlQos.RELIABLE_KEEP_LAST_1: 'KEEP_LAST 1'}
 
 
 def save_figure(results: list[CaseResult], path: Path) -> None:
@@ -343,11 +406,15 @@ def save_figure(results: list[CaseResult], path: Path) -> None:
     ax.set_yscale('log')
     ax.set_ylim(0.3, 1000)
     ax.set_ylabel('round trip [ms]')
-    labels = [textwrap.fill(r.case.label, 11) for r in shown]
+    several = len({r.control_qos for r in shown}) > 1
+    labels = [
+        textwrap.fill(r.case.label + (f' {_SHORT[r.control_qos]}' if several else ''), 11)
+        for r in shown
+    ]
     ax.set_xticks(range(1, len(shown) + 1), labels, fontsize=7)
+    qos = 'per case' if several else _SHORT[shown[0].control_qos] if shown else ''
     ax.set_title(
-        'Plant round trip y_t → u_t, graph QoS (RELIABLE KEEP_ALL), 100 Hz; black bar: p99',
-        fontsize=9,
+        f'Plant round trip y_t → u_t, control QoS {qos}, 100 Hz; black bar: p99', fontsize=9
     )
     fig.tight_layout()
     path.parent.mkdir(parents=True, exist_ok=True)
@@ -367,6 +434,15 @@ def main() -> int:
         default=80,
         help='SCHED_FIFO priority of the relay (default 80, the control path\'s; 0: CFS)',
     )
+    parser.add_argument(
+        '--control-qos',
+        nargs='+',
+        type=ControlQos,
+        default=[ControlQos.RELIABLE_KEEP_ALL],
+        metavar='QOS',
+        help='run every case with each (reliable_keep_all, reliable_keep_last_1); '
+        'the references with the first',
+    )
     parser.add_argument('--figure', type=Path, help='write the round-trip figure here')
     parser.add_argument('--json', type=Path, help='write the summary figures here')
     args = parser.parse_args()
@@ -379,14 +455,21 @@ def main() -> int:
         f'Python {platform.python_version()}, commit {commit}'
     )
     print(f'# command: python benchmarks/netfault/bench_netfault.py {" ".join(sys.argv[1:])}')
+    first_qos = args.control_qos[0]
     names = list(dict.fromkeys(['ref', *(c for c in args.cases if c != 'ref')]))
-    names.append('ref')  # the reference again at the end: the drift of the machine's load
+    runs = [('ref', first_qos)] + [
+        (name, qos)
+        for name in names
+        for qos in args.control_qos
+        if (name, qos) != ('ref', first_qos)
+    ]
+    runs.append(('ref', first_qos))  # the reference again at the end: the machine's drift
     results: list[CaseResult] = []
     print('\n' + HEADER, flush=True)
     with tempfile.TemporaryDirectory() as tmp:
-        for i, name in enumerate(names):
+        for i, (name, qos) in enumerate(runs):
             case = CASES[name]
-            if i == len(names) - 1:
+            if i == len(runs) - 1:
                 case = dataclasses.replace(case, label='reference again (last)')
             r = run_graph_case(
                 case,
@@ -396,6 +479,7 @@ def main() -> int:
                 record=not args.no_record,
                 seed=i + 1,
                 relay_fifo=args.relay_fifo,
+                control_qos=qos,
             )
             results.append(r)
             print(_row(r, results[0] if results[0] is not r else None), flush=True)
@@ -403,19 +487,27 @@ def main() -> int:
                 print(f'|  | run failed: {"; ".join(f[:200] for f in r.failures)} |')
     print('\nSupervisor, per case (distinct warnings, errors and events):')
     for r in results:
-        print(f'- {r.case.label}: ' + ('; '.join(r.supervisor_notes[:6]) or 'nothing'))
+        print(
+            f'- {r.case.label}, {r.control_qos.value}: '
+            + ('; '.join(r.supervisor_notes[:6]) or 'nothing')
+        )
     print('\nCPU % plant / str / supervisor / recorder:')
     for r in results:
         text = ' / '.join(
             f'{r.cpu.get(n, float("nan")):.1f}' for n in ('plant', 'str', 'supervisor', 'recorder')
         )
-        print(f'- {r.case.label}: {text}; timer error {_percentiles(r.period_error_ms)} ms')
+        print(
+            f'- {r.case.label}, {r.control_qos.value}: {text}; '
+            f'timer error {_percentiles(r.period_error_ms)} ms'
+        )
     if args.figure is not None:
         save_figure(results, args.figure)
     if args.json is not None:
         args.json.write_text(json.dumps([
             {
-                'case': r.case.label, 'impairment': dataclasses.asdict(r.case.impairment),
+                'case': r.case.label, 'control_qos': r.control_qos.value,
+                'bag': dataclasses.asdict(r.bag) if r.bag is not None else None,
+                'impairment': dataclasses.asdict(r.case.impairment),
                 'samples': r.samples, 'misses': r.misses, 'late_commands': r.late_commands,
                 'round_trip_ms': dict(zip(('p50', 'p99', 'p999', 'max'), [
                     float(x) for x in (*np.percentile(r.latency_ms, [50, 99, 99.9]),
