@@ -1,12 +1,13 @@
 """The control path's QoS under packet loss: RELIABLE KEEP_ALL against the alternatives.
 
-The graph's QoS lives in ``flutter_node_common/graph.py`` and is not changed here. This
-benchmark isolates the control path instead: a feeder (the plant's role: ModalSensorSample at
+The graph's QoS lives in ``flutter_node_common/graph.py`` (the run's control QoS, its
+``ControlQos``: ``bench_netfault.py --control-qos`` runs the real graph with each). This
+benchmark isolates the control path: a feeder (the plant's role: ModalSensorSample at
 100 Hz, in the plant's namespace) and an echo (the STR's role: one AileronCommand per sample,
 in the other namespace) across the relay (``relay.py``), with the graph's Fast DDS profile
 (heartbeat 0.1 s) and one QoS for both topics:
 
-* ``graph``: RELIABLE, VOLATILE, KEEP_ALL (the graph's control QoS);
+* ``graph``: RELIABLE, VOLATILE, KEEP_ALL (the graph's default control QoS);
 * ``reliable_last1``: RELIABLE, VOLATILE, KEEP_LAST 1;
 * ``best_effort``: BEST_EFFORT, VOLATILE, KEEP_LAST 1.
 
@@ -42,10 +43,10 @@ PERIOD_S = 0.01
 def _qos(name: str):
     from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy  # noqa: PLC0415
 
-    from flutter_node_common.graph import MODAL_SENSOR, qos_for  # noqa: PLC0415
+    from flutter_node_common.graph import MODAL_SENSOR, ControlQos, qos_for  # noqa: PLC0415
 
     if name == 'graph':
-        return qos_for(MODAL_SENSOR)
+        return qos_for(MODAL_SENSOR, control=ControlQos.RELIABLE_KEEP_ALL)
     return QoSProfile(
         reliability=ReliabilityPolicy.RELIABLE
         if name == 'reliable_last1'
