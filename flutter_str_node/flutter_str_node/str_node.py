@@ -175,8 +175,8 @@ _READ_ONLY = frozenset({'sample_rate'})
 class StrNode(LoggedParameterChanges, Node):
     """Adapter between DDS and the plain-Python self-tuning regulator."""
 
-    def __init__(self) -> None:
-        super().__init__('str')
+    def __init__(self, **kwargs: object) -> None:
+        super().__init__('str', **kwargs)  # type: ignore[arg-type]
         self._declare_parameters()
         values = {name: self.get_parameter(name).value for name in CONFIG_PARAMETERS}
         config = config_from_parameters(values)  # a bad start-up value fails loudly here

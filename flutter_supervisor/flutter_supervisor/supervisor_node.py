@@ -101,6 +101,12 @@ INTRUSION_PERIOD_S = 0.25
 #: requests on the STR's service (a rogue's, docs/security.md) can push ours out of the
 #: service's queue; the status stays held for the switch, so without a resend lockstep stalls.
 MODE_REQUEST_RETRY_S = 0.5
+#: Largest sample index the supervisor's outputs can carry: ``SupervisorStatus``'s
+#: ``mode_switch_sample`` is int64, ``StoresReleaseEvent.sample_index`` and the responses'
+#: indices uint64. A message index near 2**64 (no plant gets there: 5.8e9 years at 100 Hz)
+#: must not time a switch or a release beyond them, or the write raises and ends the node.
+SWITCH_SAMPLE_MAX = 2**63 - 1
+RELEASE_SAMPLE_MAX = 2**64 - 1
 
 
 class SupervisorNode(LoggedParameterChanges, Node):
@@ -274,7 +280,7 @@ class SupervisorNode(LoggedParameterChanges, Node):
                 self._release(
                     StoresReleaseEvent.SOURCE_SCHEDULE,
                     f'scheduled at t = {self._release_time:g} s',
-                    effective_sample=max(scheduled, msg.sequence + 1),
+                    effective_sample=min(max(scheduled, msg.sequence + 1), RELEASE_SAMPLE_MAX),
                 )
         self._check_health()
         if self._awaiting_switch():
@@ -397,8 +403,13 @@ class SupervisorNode(LoggedParameterChanges, Node):
         """The sample at which V reaches the onset speed, once it is known well enough ahead.
 
         Computed from the content of flight-condition messages only (not from when they
-        arrive), so the switch lands on the same sample in every lockstep run.
+        arrive), so the switch lands on the same sample in every lockstep run. None, too, for
+        a sample beyond :data:`SWITCH_SAMPLE_MAX`: the status could not carry it.
         """
+        onset = self._onset_after(index, speed_ratio)
+        return None if onset is None or onset > SWITCH_SAMPLE_MAX else onset
+
+    def _onset_after(self, index: int, speed_ratio: float) -> int | None:
         if speed_ratio >= self._onset_ratio:
             return index + self._lead
         if self._last_condition is None or index <= self._last_condition[0]:
@@ -426,7 +437,7 @@ class SupervisorNode(LoggedParameterChanges, Node):
             response.sample_index = self._sample_index
             response.message = 'stores already released'
             return response
-        effective = self._sample_index + self._lead
+        effective = min(self._sample_index + self._lead, RELEASE_SAMPLE_MAX)
         if not self._release(
             StoresReleaseEvent.SOURCE_REQUEST,
             request.reason or 'requested',
