@@ -137,6 +137,10 @@ SIGNER_OF = {
     RELEASE_STORES_SERVICE: 'operator',
 }
 
+#: No parameter services and no /rosout writer: nobody calls or reads them here, and their
+#: endpoints were most of a node's start-up time.
+NODE_OPTIONS = {'start_parameter_services': False, 'enable_rosout': False}
+
 # -- strategies -------------------------------------------------------------------------------
 any_float = st.one_of(
     st.sampled_from(SPECIAL_FLOATS),
@@ -480,10 +484,10 @@ class Bench:
         self.tally.published += sum(len(v) for v in sent.values())
         return sent
 
-    def play(self, events: list[Event | Run], *, run_scale: int = 1) -> None:
+    def play(self, events: list[Event | Run], *, run_scale: float = 1.0) -> None:
         for item in events:
             if isinstance(item, Run):
-                self.play_run(replace(item, length=item.length * run_scale))
+                self.play_run(replace(item, length=max(1, round(item.length * run_scale))))
             else:
                 self.play_event(item)
 
@@ -506,7 +510,7 @@ class StrBench(Bench):
     def build(self, context: Context, overrides: list[Parameter]) -> Node:
         from flutter_str_node.str_node import StrNode  # noqa: PLC0415 - per bench
 
-        node = StrNode(context=context, parameter_overrides=overrides)
+        node = StrNode(context=context, parameter_overrides=overrides, **NODE_OPTIONS)
         self.limit = float(node.get_parameter('actuator_limit').value)
         self.plant = ReducedOrderPlant(condition=CoreCondition(1.0, StoresConfiguration.CARRIED))
         self.sequence = -1  # the last sequence sent
@@ -606,7 +610,7 @@ class PlantBench(Bench):
     def build(self, context: Context, overrides: list[Parameter]) -> Node:
         from flutter_plant_node.plant_node import PlantNode  # noqa: PLC0415 - per bench
 
-        node = PlantNode(context=context, parameter_overrides=overrides)
+        node = PlantNode(context=context, parameter_overrides=overrides, **NODE_OPTIONS)
         self.limit = float(node.get_parameter('actuator_limit').value)
         self.lockstep = bool(node.get_parameter('lockstep').value)
         self.last_sample = -1
@@ -731,7 +735,7 @@ class SupervisorBench(Bench):
     def build(self, context: Context, overrides: list[Parameter]) -> Node:
         from flutter_supervisor.supervisor_node import SupervisorNode  # noqa: PLC0415
 
-        node = SupervisorNode(context=context, parameter_overrides=overrides)
+        node = SupervisorNode(context=context, parameter_overrides=overrides, **NODE_OPTIONS)
         self.client = _ModeClient()
         node._mode_client = self.client
         self.sequence = -1
@@ -868,7 +872,7 @@ def test_keystore(secured: bool) -> Iterator[Path | None]:
 
 
 def hypothesis_test(
-    node: str, context: Context, keystore: Path | None, tally: Tally, *, run_scale: int = 1
+    node: str, context: Context, keystore: Path | None, tally: Tally, *, run_scale: float = 1.0
 ) -> Callable[[], None]:
     """A hypothesis test: one fresh ``node`` per example, fed one drawn event list."""
     bench_class, params, events = TARGETS[node]
@@ -892,7 +896,7 @@ def drive(
     seed: int = 0,
     secured: bool = False,
     batch: int = 50,
-    run_scale: int = 1,
+    run_scale: float = 1.0,
     max_seconds: float = math.inf,
     context: Context | None = None,
 ) -> Tally:
@@ -930,7 +934,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument('--seed', type=int, default=0)
     parser.add_argument('--secured', action='store_true', help='signed inputs, test keystore')
     parser.add_argument('--batch', type=int, default=50, help='hypothesis examples per batch')
-    parser.add_argument('--run-scale', type=int, default=1, help='length factor of drawn runs')
+    parser.add_argument('--run-scale', type=float, default=1.0, help='length factor of drawn runs')
     parser.add_argument(
         '--max-seconds', type=float, default=math.inf, help='stop after the batch past this'
     )
