@@ -49,10 +49,12 @@ def test_a_condition_index_near_the_top_times_no_switch_the_status_cannot_carry(
     # (int64): the next status write raised SystemError and ended the supervisor.
     node = supervisor(context, adaptive_onset_speed_ratio=1.0, event_lead_samples=50)
     try:
-        node._on_command(AileronCommand(mode=AileronCommand.MODE_FIXED_GAIN))
+        # An STR not in fixed gain: the status is not held for the switch but written at once
+        # (in fixed gain the switch request, SetControllerMode.effective_sample, overflowed).
+        node._on_command(AileronCommand(mode=AileronCommand.MODE_ADAPTIVE))
         node._on_condition(FlightCondition(sample_index=index, speed_ratio=1.2, dt=0.01))
-        assert node._switch_sample is None
         node._on_sample(ModalSensorSample(sequence=index, y=0.01))  # publishes the status
+        assert node._switch_sample is None
         # An index with room left still times the switch as before.
         node._on_condition(FlightCondition(sample_index=1000, speed_ratio=1.2, dt=0.01))
         assert node._switch_sample == 1050
