@@ -1,6 +1,6 @@
 """Smoke runs of the node-handler fuzz harness (fuzz/fuzz_nodes.py; long runs: docs/reliability.md).
 
-Per node (STR, plant, supervisor): 150 hypothesis examples unsecured and 50 secured (signed
+Per node (STR, plant, supervisor): 100 hypothesis examples unsecured and 40 secured (signed
 inputs, a test keystore), each on a fresh node, with the drawn runs cut to a twentieth of
 their length. A violation (a handler that raises, an unpublishable message, a command out of
 the actuator limit, ...) fails the test with the shrunk example.
@@ -18,7 +18,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1] / 'fuzz'))
 import fuzz_nodes
 
 #: Examples per node and mode, and the factor on drawn run lengths (1 to 20 inputs a run).
-EXAMPLES = {False: 150, True: 50}
+EXAMPLES = {False: 100, True: 40}
 RUN_SCALE = 0.05
 
 

@@ -616,10 +616,14 @@ class SelfTuningRegulator:
         two before it; older ones have left the regressor. A plant that missed a deadline held
         its previous command instead of ours (``PlantStatus.applied_command``). Updates already
         made with the old value keep it; the coming targets and regressors use ``u``. Returns
-        whether the history changed; a non-finite ``u`` or an age out of range is ignored.
+        whether the history changed. A non-finite ``u``, one beyond the actuator limit (no
+        plant can have applied it: an unsigned status could carry it) or an age out of range is
+        ignored.
         """
         u = float(u)
         if not 0 <= age < len(self._u) or not math.isfinite(u) or self._u[age] == u:
+            return False
+        if abs(u) > self._config.actuator_limit:
             return False
         self._u[age] = u
         return True

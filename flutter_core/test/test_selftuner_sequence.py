@@ -231,4 +231,8 @@ def test_correct_applied_ignores_what_it_cannot_use() -> None:
     assert not reg.correct_applied(3, 0.05)  # left the regressor
     assert not reg.correct_applied(-1, 0.05)
     assert not reg.correct_applied(1, math.nan)
+    # Beyond the actuator limit: no plant applied it (an unsigned PlantStatus could say so).
+    assert not reg.correct_applied(1, 1e300)
+    assert not reg.correct_applied(1, -0.1000001)
     assert reg.state.u_history == u
+    assert reg.correct_applied(1, -0.1)  # the limit itself is a real hold
