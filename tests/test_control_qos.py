@@ -14,6 +14,7 @@ in ``qos_for``, and where it is written down, in the bag.
 
 from __future__ import annotations
 
+import time
 from pathlib import Path
 
 import pytest
@@ -105,7 +106,17 @@ def test_the_runner_overrides_its_own_environment() -> None:
 
 
 def _environ(pid: int) -> dict[str, str]:
-    raw = Path(f'/proc/{pid}/environ').read_bytes()
+    """The environment a node process was started with, as /proc shows it.
+
+    Read again while it comes back empty (seen once in CI under load: one node's environment
+    read as nothing): an empty read says nothing about the variable.
+    """
+    deadline = time.monotonic() + 5.0
+    while True:
+        raw = Path(f'/proc/{pid}/environ').read_bytes()
+        if raw or time.monotonic() > deadline:
+            break
+        time.sleep(0.05)
     return dict(item.split('=', 1) for item in raw.decode(errors='replace').split('\0') if item)
 
 
@@ -179,7 +190,8 @@ def test_the_default_run_offers_keep_all(
         ),
     )
     assert run.result.ok, run.result.failures
-    assert {seen[name].get(CONTROL_QOS_ENV) for name in GRAPH_NODES} == {KEEP_ALL}
+    offered = {name: seen[name].get(CONTROL_QOS_ENV) for name in GRAPH_NODES}
+    assert set(offered.values()) == {KEEP_ALL}, {n: (v, len(seen[n])) for n, v in offered.items()}
     assert run.result.bag_path is not None
     history = _bag_history(run.result.bag_path)
     assert all(history[t.name][0] is QosHistory.KEEP_ALL for t in DEADLINE_PATH)
