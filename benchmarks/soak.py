@@ -72,8 +72,12 @@ GROWTH_LIMIT_BYTES_PER_SAMPLE = 1.0
 WARMUP_FRACTION = 0.2
 #: At least this much wall time [s] is left out of the RSS fit.
 WARMUP_MIN_S = 20.0
+#: Share of the run, before the plant's end, left out of the RSS fit (the graph's end).
+COOLDOWN_FRACTION = 0.05
 #: Blocks the STR-state series are reduced to for the figure and the summary.
 BLOCKS = 500
+#: Points of the ``PlantStatus`` series kept in the summary.
+SERIES_POINTS = 600
 #: The topics whose sample sequence must be complete, and the field that carries it.
 SEQUENCE_TOPICS = {
     'modal_sensor': 'recorded',
@@ -82,6 +86,7 @@ SEQUENCE_TOPICS = {
 }
 #: ``AileronCommand.mode`` of an adaptive sample (``flutter_core.selftuner.ControllerMode``).
 ADAPTIVE_MODE = 2
+PLANT_STATUS = 'flutter_msgs/msg/PlantStatus'
 CLOCK_TICKS = os.sysconf('SC_CLK_TCK')
 _FINISHED = re.compile(
     r'finished (?P<samples>\d+) samples; deadline misses (?P<misses>\d+), '
@@ -175,27 +180,36 @@ class SoakResult:
 def _fit_growth(
     rows: list[dict[str, Any]], *, wall_s: float, seconds_per_sample: float
 ) -> dict[str, dict[str, Any]]:
-    """Per node: the RSS slope after the warm-up [kB/h wall, bytes/sample], and its verdict."""
+    """Per node: the RSS slope after the warm-up [kB/h wall, bytes/sample], and its verdict.
+
+    The fit ends a cool-down (:data:`COOLDOWN_FRACTION`) before the plant's last sample: at
+    the end the plant waits for the recorder to take every sample, the recorder drains its
+    backlog and writes its summary section, none of which is growth per sample.
+    """
     warmup = max(WARMUP_MIN_S, WARMUP_FRACTION * wall_s)
+    plant = [r['wall_s'] for r in rows if r['node'] == 'plant']
+    end = max(plant) - max(WARMUP_MIN_S, COOLDOWN_FRACTION * wall_s) if plant else math.inf
     out: dict[str, dict[str, Any]] = {}
     for node in sorted({r['node'] for r in rows}):
         t = np.array([r['wall_s'] for r in rows if r['node'] == node])
         rss = np.array([r['rss_kb'] for r in rows if r['node'] == node], dtype=float)
-        fit = t >= warmup
+        fit = (t >= warmup) & (t <= end)
         entry: dict[str, Any] = {
             'rss_start_kb': int(rss[0]) if rss.size else None,
             'rss_max_kb': int(rss.max()) if rss.size else None,
             'rss_end_kb': int(rss[-1]) if rss.size else None,
             'fit_from_s': warmup,
+            'fit_to_s': float(end),
             'fit_points': int(fit.sum()),
         }
         if fit.sum() >= 3:
-            slope_kb_s, _ = np.polyfit(t[fit], rss[fit], 1)
+            slope_kb_s, intercept_kb = np.polyfit(t[fit], rss[fit], 1)
             per_sample = slope_kb_s * 1024.0 * seconds_per_sample
             entry.update(
                 rss_after_warmup_kb=int(rss[fit][0]),
                 growth_after_warmup_kb=int(rss[fit][-1] - rss[fit][0]),
                 slope_kb_per_h=float(slope_kb_s * 3600.0),
+                intercept_kb=float(intercept_kb),
                 slope_bytes_per_sample=float(per_sample),
                 extrapolated_24h_mb=float(per_sample * 8.64e6 / 2**20),
                 passed=bool(per_sample < GROWTH_LIMIT_BYTES_PER_SAMPLE),
@@ -311,6 +325,47 @@ def _plant_log(run_dir: Path) -> dict[str, int] | None:
     return {k: int(v) for k, v in matches[-1].groupdict().items()} if matches else None
 
 
+def _status_series(mcap_file: Path) -> dict[str, list[float]]:
+    """The plant's ``PlantStatus`` over the run: cumulative misses and late commands by sample.
+
+    Read from the MCAP file itself (``mcap`` and the project's typestore), so that a bag
+    file kept without its ``metadata.yaml`` serves too.
+    """
+    from mcap.reader import make_reader  # noqa: PLC0415
+
+    from flutter_recorder.typestore import build_typestore  # noqa: PLC0415
+
+    store = build_typestore()
+    series: dict[str, list[float]] = {
+        'sample': [],
+        'deadline_misses': [],
+        'late_commands': [],
+        'log_time_s': [],
+    }
+    with mcap_file.open('rb') as stream:
+        reader = make_reader(stream)
+        summary = reader.get_summary()
+        schemas = {} if summary is None else summary.schemas
+        topics = [
+            c.topic
+            for c in ({} if summary is None else summary.channels).values()
+            if c.schema_id in schemas and schemas[c.schema_id].name == PLANT_STATUS
+        ]
+        for _schema, _channel, message in reader.iter_messages(topics=topics) if topics else ():
+            msg = store.deserialize_cdr(message.data, PLANT_STATUS)
+            series['sample'].append(int(msg.sample_index))
+            series['deadline_misses'].append(int(msg.deadline_misses))
+            series['late_commands'].append(int(msg.late_commands))
+            series['log_time_s'].append(message.log_time / 1e9)
+    return series
+
+
+def _decimate(series: dict[str, list[float]], points: int) -> dict[str, list[float]]:
+    n = len(next(iter(series.values()), []))
+    keep = np.unique(np.linspace(0, n - 1, min(points, n)).astype(int)) if n else []
+    return {k: [v[i] for i in keep] for k, v in series.items()}
+
+
 def _bag_size(bag: Path) -> int:
     return sum(f.stat().st_size for f in bag.rglob('*') if f.is_file())
 
@@ -333,7 +388,11 @@ def _plot_rss(rows: list[dict[str, Any]], growth: dict[str, Any], path: Path, ti
             if slope is None
             else (f'{node}: {slope:+.0f} kB/h, {entry["slope_bytes_per_sample"]:+.3f} B/sample')
         )
-        ax.plot(t, rss, label=label, lw=1)
+        (line,) = ax.plot(t, rss, label=label, lw=1)
+        if slope is not None:
+            span = np.array([entry['fit_from_s'], entry['fit_to_s']])
+            fitted = (entry['intercept_kb'] + slope / 3600.0 * span) / 1024.0
+            ax.plot(span / 60.0, fitted, color=line.get_color(), ls='--', lw=1)
     ax.axvline(
         next(iter(growth.values()))['fit_from_s'] / 60.0,
         color='grey',
@@ -351,6 +410,33 @@ def _plot_rss(rows: list[dict[str, Any]], growth: dict[str, Any], path: Path, ti
     load_ax.set_ylabel('load avg (1 min)')
     load_ax.set_xlabel('wall time [min]')
     load_ax.grid(alpha=0.3)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def _plot_misses(
+    series: dict[str, list[float]], rows: list[dict[str, Any]], rate: float, path: Path, title: str
+) -> None:
+    import matplotlib as mpl  # noqa: PLC0415
+
+    mpl.use('Agg')
+    import matplotlib.pyplot as plt  # noqa: PLC0415
+
+    fig, ax = plt.subplots(figsize=(8, 4))
+    minutes = np.array(series['sample']) / rate / 60.0
+    ax.step(minutes, series['deadline_misses'], where='post', label='deadline misses', color='C3')
+    ax.step(minutes, series['late_commands'], where='post', label='late commands', color='C1')
+    ax.set_xlabel('simulated time [min]')
+    ax.set_ylabel('cumulative count')
+    ax.set_title(title)
+    ax.grid(alpha=0.3)
+    load_ax = ax.twinx()
+    first = rows[0]['node'] if rows else None
+    t = np.array([r['wall_s'] for r in rows if r['node'] == first]) / 60.0
+    load_ax.plot(t, [r['load1'] for r in rows if r['node'] == first], color='k', lw=0.8)
+    load_ax.set_ylabel('load avg (1 min, black; wall time)')
+    ax.legend(loc='upper left', fontsize=8)
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)
@@ -466,6 +552,10 @@ def run_soak(
     if result.bag_path is not None and result.bag_path.is_dir():
         summary['bag_bytes'] = _bag_size(result.bag_path)
         summary['bag_bytes_per_sample'] = round(summary['bag_bytes'] / samples, 1)
+        mcaps = sorted(result.bag_path.glob('*.mcap'))
+        series = _status_series(mcaps[0]) if mcaps else None
+        if series is not None:
+            summary['plant_status_series'] = _decimate(series, SERIES_POINTS)
         before = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
         t = time.perf_counter()
         data = load_run(result.bag_path)
@@ -500,7 +590,7 @@ def run_soak(
         )
     else:
         summary['complete'] = False
-    label = f'{summary["mode"]}, {samples:,} samples ({duration / 3600.0:.2f} h simulated)'
+    label = _label(summary)
     (out_dir / 'summary.json').write_text(json.dumps(summary, indent=2, allow_nan=True) + '\n')
     if sampler.rows:
         import pyarrow as pa  # noqa: PLC0415
@@ -509,6 +599,14 @@ def run_soak(
         pq.write_table(pa.Table.from_pylist(sampler.rows), out_dir / 'rss.parquet')
     if figures and sampler.rows:
         _plot_rss(sampler.rows, summary['rss'], out_dir / 'rss.png', f'Node RSS, {label}')
+    if figures and summary.get('plant_status_series'):
+        _plot_misses(
+            summary['plant_status_series'],
+            sampler.rows,
+            rate,
+            out_dir / 'misses.png',
+            f'Plant misses, {label}',
+        )
     if figures and data is not None:
         _plot_state(data, out_dir / 'str_state.png', f'STR state, {label}')
     run_dir = result.run_dir
@@ -519,6 +617,40 @@ def run_soak(
             shutil.rmtree(root, ignore_errors=True)
         run_dir = None
     return SoakResult(summary=summary, out_dir=out_dir, run_dir=run_dir)
+
+
+def _label(summary: dict[str, Any]) -> str:
+    hours = summary['simulated_s'] / 3600.0
+    return f'{summary["mode"]}, {summary["samples_requested"]:,} samples ({hours:.2f} h simulated)'
+
+
+def refit(out_dir: Path, *, mcap_file: Path | None = None) -> dict[str, Any]:
+    """Fit the RSS growth of a finished soak again from its ``rss.parquet``; rewrite its files.
+
+    For a summary written by an earlier version of the fit (the samples are the record).
+    ``mcap_file`` (the run's bag file, kept) adds the ``PlantStatus`` series and its figure.
+    """
+    import pyarrow.parquet as pq  # noqa: PLC0415
+
+    summary = json.loads((out_dir / 'summary.json').read_text())
+    rows = pq.read_table(out_dir / 'rss.parquet').to_pylist()
+    realtime = summary['mode'] == 'realtime'
+    wall, samples = summary['wall_s'], summary['samples_requested']
+    per_sample = 1.0 / summary['sample_rate_hz'] if realtime else wall / samples
+    summary['rss'] = _fit_growth(rows, wall_s=wall, seconds_per_sample=per_sample)
+    summary['cpu_percent'] = _cpu(rows)
+    if mcap_file is not None:
+        summary['plant_status_series'] = _decimate(_status_series(mcap_file), SERIES_POINTS)
+        _plot_misses(
+            summary['plant_status_series'],
+            rows,
+            summary['sample_rate_hz'],
+            out_dir / 'misses.png',
+            f'Plant misses, {_label(summary)}',
+        )
+    (out_dir / 'summary.json').write_text(json.dumps(summary, indent=2, allow_nan=True) + '\n')
+    _plot_rss(rows, summary['rss'], out_dir / 'rss.png', f'Node RSS, {_label(summary)}')
+    return summary
 
 
 def _verdict_lines(summary: dict[str, Any]) -> list[str]:
@@ -566,7 +698,16 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument('--run-root', type=Path, help='where the run folder goes (default: temp)')
     parser.add_argument('--interval', type=float, default=5.0, help='RSS sampling period [s]')
     parser.add_argument('--keep-bag', action='store_true', help='keep the run folder and bag')
+    parser.add_argument(
+        '--refit', action='store_true', help='only fit the RSS of the soak in --out again'
+    )
+    parser.add_argument(
+        '--bag-file', type=Path, help='with --refit: the run\'s MCAP file, for the misses series'
+    )
     args = parser.parse_args(argv)
+    if args.refit:
+        print('\n'.join(_verdict_lines(refit(args.out, mcap_file=args.bag_file))), flush=True)
+        return 0
     result = run_soak(
         scenario_name=args.scenario,
         samples=args.samples,

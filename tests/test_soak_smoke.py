@@ -52,6 +52,9 @@ def test_soak_summary_of_a_short_lockstep_run(tmp_path: Path) -> None:
     assert 0 < state['p_trace_max'] < state['trace_limit']
     assert len(state['theta_abs_max']) == 4
     assert summary['bag_bytes'] > 0
+    series = summary['plant_status_series']
+    assert series['sample'][-1] == SAMPLES
+    assert series['deadline_misses'][-1] == 0
     assert summary['analysis']['load_run_s'] > 0
     assert summary['analysis']['analyze_s'] > 0
     assert (out / 'rss.parquet').is_file()
