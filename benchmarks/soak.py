@@ -371,39 +371,49 @@ def _bag_size(bag: Path) -> int:
 
 
 def _plot_rss(rows: list[dict[str, Any]], growth: dict[str, Any], path: Path, title: str) -> None:
+    """RSS of each node (top), its change from the fit's start with the fit (middle), load."""
     import matplotlib as mpl  # noqa: PLC0415
 
     mpl.use('Agg')
     import matplotlib.pyplot as plt  # noqa: PLC0415
 
-    fig, (ax, load_ax) = plt.subplots(
-        2, 1, figsize=(8, 6), sharex=True, gridspec_kw={'height_ratios': [3, 1]}
+    fig, (ax, delta_ax, load_ax) = plt.subplots(
+        3, 1, figsize=(8, 8), sharex=True, gridspec_kw={'height_ratios': [2, 2, 1]}
     )
     for node, entry in growth.items():
-        t = np.array([r['wall_s'] for r in rows if r['node'] == node]) / 60.0
-        rss = np.array([r['rss_kb'] for r in rows if r['node'] == node]) / 1024.0
+        t = np.array([r['wall_s'] for r in rows if r['node'] == node])
+        rss = np.array([r['rss_kb'] for r in rows if r['node'] == node], dtype=float)
         slope = entry.get('slope_kb_per_h')
-        label = (
-            node
-            if slope is None
-            else (f'{node}: {slope:+.0f} kB/h, {entry["slope_bytes_per_sample"]:+.3f} B/sample')
+        (line,) = ax.plot(t / 60.0, rss / 1024.0, label=node, lw=1)
+        if slope is None:
+            continue
+        span = np.array([entry['fit_from_s'], entry['fit_to_s']])
+        base = entry['intercept_kb'] + slope / 3600.0 * span[0]
+        delta_ax.plot(
+            t / 60.0,
+            (rss - base) / 1024.0,
+            color=line.get_color(),
+            lw=1,
+            label=f'{node}: {slope:+.0f} kB/h, {entry["slope_bytes_per_sample"]:+.2f} B/sample',
         )
-        (line,) = ax.plot(t, rss, label=label, lw=1)
-        if slope is not None:
-            span = np.array([entry['fit_from_s'], entry['fit_to_s']])
-            fitted = (entry['intercept_kb'] + slope / 3600.0 * span) / 1024.0
-            ax.plot(span / 60.0, fitted, color=line.get_color(), ls='--', lw=1)
-    ax.axvline(
-        next(iter(growth.values()))['fit_from_s'] / 60.0,
-        color='grey',
-        ls=':',
-        lw=1,
-        label='fit starts (warm-up before)',
-    )
+        delta_ax.plot(
+            span / 60.0,
+            slope / 3600.0 * (span - span[0]) / 1024.0,
+            color=line.get_color(),
+            ls='--',
+            lw=1.5,
+        )
+    for a in (ax, delta_ax):
+        for entry in list(growth.values())[:1]:
+            a.axvspan(0, entry['fit_from_s'] / 60.0, color='grey', alpha=0.12, lw=0)
+            a.axvline(entry['fit_to_s'] / 60.0, color='grey', ls=':', lw=1)
+        a.grid(alpha=0.3)
     ax.set_ylabel('RSS [MB]')
-    ax.set_title(title)
-    ax.legend(fontsize=7, loc='best')
-    ax.grid(alpha=0.3)
+    ax.set_title(title + '\n(grey: warm-up, not fitted; dotted: fit ends)', fontsize=10)
+    ax.legend(fontsize=7, loc='lower right')
+    delta_ax.set_ylabel('RSS − fit at its start [MB]')
+    delta_ax.legend(fontsize=7, loc='upper left')
+    delta_ax.set_ylim(-2.0, max(4.0, delta_ax.get_ylim()[1]))
     first = next(iter(growth))
     t = np.array([r['wall_s'] for r in rows if r['node'] == first]) / 60.0
     load_ax.plot(t, [r['load1'] for r in rows if r['node'] == first], color='k', lw=1)
@@ -454,7 +464,9 @@ def _plot_state(data: RunData, path: Path, title: str) -> None:
     axes[0].fill_between(hours[start], lo, hi, step='post', alpha=0.6)
     axes[0].set_ylabel('trace P')
     axes[0].set_yscale('log')
-    axes[0].set_title(f'{title} (min-max per block of {max(1, data.n // BLOCKS)} samples)')
+    axes[0].set_title(
+        f'{title}\n(min to max per block of {max(1, data.n // BLOCKS)} samples)', fontsize=10
+    )
     for i, name in enumerate(('f0', 'f1', 'g1/g0', 'g2/g0')):
         start, lo, hi = _blocks(data.theta[:, i], BLOCKS)
         axes[i + 1].fill_between(hours[start], lo, hi, step='post', alpha=0.6)
