@@ -88,22 +88,34 @@ SEQUENCE_TOPICS = {
 ADAPTIVE_MODE = 2
 PLANT_STATUS = 'flutter_msgs/msg/PlantStatus'
 CLOCK_TICKS = os.sysconf('SC_CLK_TCK')
+_RSS_FIELDS = {
+    'VmRSS': 'rss_kb',
+    'RssAnon': 'rss_anon_kb',
+    'RssFile': 'rss_file_kb',
+    'RssShmem': 'rss_shmem_kb',
+}
 _FINISHED = re.compile(
     r'finished (?P<samples>\d+) samples; deadline misses (?P<misses>\d+), '
     r'late commands (?P<late>\d+)'
 )
 
 
-def _rss_kb(pid: int) -> int | None:
-    """VmRSS of a process [kB]; None when it has gone."""
+def _rss_kb(pid: int) -> dict[str, int] | None:
+    """VmRSS of a process and its anonymous, file and shared-memory parts [kB]; None: gone.
+
+    The parts tell a heap that grows (``RssAnon``) from pages of mapped files or of Fast
+    DDS's shared-memory segments touched for the first time (``RssFile``, ``RssShmem``).
+    """
     try:
         text = Path(f'/proc/{pid}/status').read_text()
     except OSError:
         return None
+    values = {}
     for line in text.splitlines():
-        if line.startswith('VmRSS:'):
-            return int(line.split()[1])
-    return None  # a zombie has no VmRSS
+        key, _, rest = line.partition(':')
+        if key in _RSS_FIELDS:
+            values[_RSS_FIELDS[key]] = int(rest.split()[0])
+    return values if 'rss_kb' in values else None  # a zombie has no VmRSS
 
 
 def _cpu_s(pid: int) -> float | None:
@@ -149,7 +161,7 @@ class ResourceSampler:
                 {
                     'wall_s': now,
                     'node': name,
-                    'rss_kb': rss,
+                    **rss,
                     'cpu_s': cpu,
                     'load1': load1,
                     'load5': load5,
@@ -214,6 +226,14 @@ def _fit_growth(
                 extrapolated_24h_mb=float(per_sample * 8.64e6 / 2**20),
                 passed=bool(per_sample < GROWTH_LIMIT_BYTES_PER_SAMPLE),
             )
+            for part in ('rss_anon_kb', 'rss_file_kb', 'rss_shmem_kb'):
+                values = [r.get(part) for r in rows if r['node'] == node]
+                if None not in values:
+                    slope, _ = np.polyfit(t[fit], np.array(values, dtype=float)[fit], 1)
+                    name = part.removeprefix('rss_').removesuffix('_kb')
+                    entry[f'{name}_slope_bytes_per_sample'] = float(
+                        slope * 1024.0 * seconds_per_sample
+                    )
         else:
             entry.update(passed=None)  # too short a run to fit
         out[node] = entry

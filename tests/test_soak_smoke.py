@@ -10,6 +10,7 @@ import json
 import sys
 from pathlib import Path
 
+import pyarrow.parquet as pq
 import pytest
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / 'benchmarks'))
@@ -57,7 +58,8 @@ def test_soak_summary_of_a_short_lockstep_run(tmp_path: Path) -> None:
     assert series['deadline_misses'][-1] == 0
     assert summary['analysis']['load_run_s'] > 0
     assert summary['analysis']['analyze_s'] > 0
-    assert (out / 'rss.parquet').is_file()
+    columns = set(pq.read_schema(out / 'rss.parquet').names)
+    assert {'wall_s', 'node', 'rss_kb', 'rss_anon_kb', 'rss_shmem_kb', 'cpu_s', 'load1'} <= columns
     # The run folder and its bag are gone without keep_bag.
     assert result.run_dir is None
     assert not any((tmp_path / 'runs').iterdir())
