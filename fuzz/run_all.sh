@@ -21,4 +21,9 @@ run plant fuzz/fuzz_plant.py --runs 300000 --seed 1
 run cdr fuzz/fuzz_cdr.py --runs 200000 "-artifact_prefix=$logs/"
 run scenario fuzz/fuzz_scenario.py --runs 5000 "-artifact_prefix=$logs/"
 run bagtools fuzz/fuzz_bagtools.py --runs 600 "-artifact_prefix=$logs/"
+run nodes_str fuzz/fuzz_nodes.py --node str --runs 1000000 --run-scale 10 --batch 20 --seed 2
+for node in plant supervisor; do
+  run "nodes_$node" fuzz/fuzz_nodes.py --node "$node" --runs 100000 --seed 1
+  run "nodes_${node}_secured" fuzz/fuzz_nodes.py --node "$node" --runs 100000 --seed 1 --secured
+done
 echo "[fuzz] logs in $logs"
